@@ -1,0 +1,53 @@
+"""into_jax: iLQG + KL-control sampling (InTO) on MuJoCo MJX, in JAX.
+
+Public API::
+
+    import into_jax, tasks
+    task = tasks.get("cartpole")
+    controller = into_jax.make_controller("into", task)
+    result = jax.jit(into_jax.run_episode, static_argnums=(0, 1, 4))(task, controller, x0, key)
+"""
+
+from into_jax import derivatives, dynamics, ilqg, lqr, mpc, rollout, sampler
+from into_jax.controller import Controller, PlanState, shift_plan
+from into_jax.ilqg import ILQGResult
+from into_jax.ilqg import ilqg as ilqg_controller
+from into_jax.into import SamplerInfo, into, sampler_controller
+from into_jax.methods import make_controller
+from into_jax.methods import names as method_names
+from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
+from into_jax.mppi import mppi
+from into_jax.naive import naive
+from into_jax.rollout import Trajectory
+from into_jax.task import Task, make_task
+
+__all__ = [
+    "Controller",
+    "EpisodeResult",
+    "ILQGResult",
+    "PlanState",
+    "SamplerInfo",
+    "Task",
+    "Trajectory",
+    "derivatives",
+    "dynamics",
+    "ilqg",
+    "ilqg_controller",
+    "into",
+    "lqr",
+    "make_controller",
+    "make_mpc_step",
+    "make_task",
+    "method_names",
+    "mpc",
+    "mppi",
+    "naive",
+    "rollout",
+    "run_episode",
+    "run_episodes",
+    "sampler",
+    "sampler_controller",
+    "seed_inputs",
+    "shift_plan",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,86 @@
+"""Derivatives along a trajectory, ``vmap``ped over time.
+
+* dynamics: ``A_t = df/dx``, ``B_t = df/du`` by ``jax.jacfwd`` through the MJX step
+  (forward mode: reverse mode fails on MJX's solver ``while_loop``);
+* costs: gradients and Hessians of the smooth running and terminal costs.
+
+Non-finite entries (MJX can produce them where contacts make or break) are
+replaced by zeros and reported, so that nothing NaN reaches the backward pass.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from into_jax.task import Task
+
+
+class Linearization(NamedTuple):
+    """``A: [T, nx, nx]``, ``B: [T, nx, nu]``; ``nonfinite``: any entry was NaN/Inf."""
+
+    A: jax.Array
+    B: jax.Array
+    nonfinite: jax.Array
+
+
+class CostDerivatives(NamedTuple):
+    """Second-order expansion of the smooth cost.
+
+    Attributes:
+      lx: ``[T+1, nx]`` (the last row is the terminal cost's gradient).
+      lu: ``[T, nu]``.
+      lxx: ``[T+1, nx, nx]`` (the last is the terminal Hessian).
+      luu: ``[T, nu, nu]``.
+      lux: ``[T, nu, nx]``.
+      nonfinite: any entry was NaN/Inf (replaced by zero).
+    """
+
+    lx: jax.Array
+    lu: jax.Array
+    lxx: jax.Array
+    luu: jax.Array
+    lux: jax.Array
+    nonfinite: jax.Array
+
+
+def _finite(*arrays: jax.Array) -> tuple[list[jax.Array], jax.Array]:
+    bad = jnp.zeros((), bool)
+    out = []
+    for a in arrays:
+        ok = jnp.isfinite(a)
+        bad = bad | ~jnp.all(ok)
+        out.append(jnp.where(ok, a, 0.0))
+    return out, bad
+
+
+def step_jacobians(task: Task, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(df/dx [nx, nx], df/du [nx, nu])`` at one ``(x, u)`` by ``jax.jacfwd``."""
+    return jax.jacfwd(task.step, argnums=(0, 1))(x, u)
+
+
+def linearize(task: Task, X: jax.Array, U: jax.Array) -> Linearization:
+    """Jacobians of the control step at ``(X[t], U[t])``, ``t < T``.
+
+    Args:
+      X: states ``[T+1, nx]`` (the last is unused). U: controls ``[T, nu]``.
+    """
+    A, B = jax.vmap(step_jacobians, in_axes=(None, 0, 0))(task, X[:-1], U)
+    (A, B), bad = _finite(A, B)
+    return Linearization(A, B, bad)
+
+
+def quadratize(task: Task, X: jax.Array, U: jax.Array) -> CostDerivatives:
+    """Gradients and Hessians of the smooth cost along ``(X [T+1, nx], U [T, nu])``."""
+    l = task.running_cost
+    lx, lu = jax.vmap(jax.grad(l, argnums=(0, 1)))(X[:-1], U)
+    (lxx, lxu), (_, luu) = jax.vmap(jax.hessian(l, argnums=(0, 1)))(X[:-1], U)
+    lx_T = jax.grad(task.terminal_cost)(X[-1])
+    lxx_T = jax.hessian(task.terminal_cost)(X[-1])
+    lx = jnp.concatenate([lx, lx_T[None]], axis=0)
+    lxx = jnp.concatenate([lxx, lxx_T[None]], axis=0)
+    lux = jnp.swapaxes(lxu, -1, -2)
+    (lx, lu, lxx, luu, lux), bad = _finite(lx, lu, lxx, luu, lux)
+    return CostDerivatives(lx, lu, lxx, luu, lux, bad)

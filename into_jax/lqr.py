@@ -1,0 +1,157 @@
+"""The iLQG backward pass (Riccati recursion) with box-constrained controls.
+
+Tassa, Erez, Todorov (2012) with the "improved" regularisation on ``V_xx``::
+
+    Qx  = lx  + A' Vx          Qu  = lu  + B' Vx
+    Qxx = lxx + A' Vxx A       Quu = luu + B' (Vxx + mu I) B
+    Qux = lux + B' (Vxx + mu I) A
+
+The control step solves the box QP of Tassa, Mansard, Todorov (2014)::
+
+    k = argmin_{lower <= du <= upper}  1/2 du' Quu du + Qu' du
+
+by projected Newton, and ``K = -Quu_ff^-1 Qux_f`` on the free rows (zero on the
+clamped ones). The value update uses the unregularised ``Quu``/``Qux``::
+
+    Vx  = Qx  + K' Quu k + K' Qu + Qux' k
+    Vxx = Qxx + K' Quu K + K' Qux + Qux' K
+
+A pass fails (and iLQG raises ``mu``) when a regularised ``Quu`` is not positive
+definite or anything is non-finite.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from into_jax.derivatives import CostDerivatives
+
+BOX_QP_ITERATIONS = 8
+# Projected line search of the box QP: steps 1, 1/2, ..., 1/64 and 0 (stay).
+_BOX_QP_STEPS = jnp.array([1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.015625, 0.0])
+
+
+class BackwardPass(NamedTuple):
+    """Result of one backward pass.
+
+    Attributes:
+      k: feedforward ``[T, nu]``. K: feedback ``[T, nu, nx]``.
+      Quu: regularised control Hessians ``[T, nu, nu]`` (positive definite on success).
+      Qux: regularised ``[T, nu, nx]``. Qxx: ``[T, nx, nx]``.
+      free: controls not clamped by the box QP ``[T, nu]``.
+      expected: ``(sum k'Qu, 1/2 sum k'Quu k)``: ``[2]``; the reduction predicted for
+        step ``alpha`` is ``-(alpha e0 + alpha^2 e1)``.
+      success: every ``Quu`` was positive definite and everything finite.
+    """
+
+    k: jax.Array
+    K: jax.Array
+    Quu: jax.Array
+    Qux: jax.Array
+    Qxx: jax.Array
+    free: jax.Array
+    expected: jax.Array
+    success: jax.Array
+
+
+def _masked_cholesky(H: jax.Array, free: jax.Array) -> jax.Array:
+    """Cholesky of ``H`` restricted to ``free`` (identity on the clamped block)."""
+    both = free[:, None] & free[None, :]
+    eye = jnp.eye(H.shape[0], dtype=H.dtype)
+    return jnp.linalg.cholesky(jnp.where(both, H, eye))
+
+
+def box_qp(
+    H: jax.Array, g: jax.Array, lower: jax.Array, upper: jax.Array, x0: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``min 1/2 x'Hx + g'x`` s.t. ``lower <= x <= upper`` by projected Newton.
+
+    Args:
+      H: positive definite ``[n, n]``. g: ``[n]``. lower, upper: ``[n]`` (may be inf).
+      x0: starting point ``[n]`` (clipped into the box).
+
+    Returns:
+      ``(x [n], free [n] bool, L)`` with ``L`` the Cholesky factor of ``H`` on the free set.
+      Without active bounds the first Newton step is exact: ``x = -H^-1 g``.
+    """
+
+    def objective(x):
+        return 0.5 * x @ H @ x + g @ x
+
+    def clamped_set(x):
+        grad = g + H @ x
+        return ((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0))
+
+    def body(_, x):
+        grad = g + H @ x
+        free = ~clamped_set(x)
+        L = _masked_cholesky(H, free)
+        direction = -jax.scipy.linalg.cho_solve((L, True), jnp.where(free, grad, 0.0))
+        direction = jnp.where(free, direction, 0.0)
+        candidates = jnp.clip(x + _BOX_QP_STEPS[:, None].astype(x.dtype) * direction, lower, upper)
+        values = jax.vmap(objective)(candidates)
+        return candidates[jnp.argmin(values)]
+
+    x = jax.lax.fori_loop(0, BOX_QP_ITERATIONS, body, jnp.clip(x0, lower, upper))
+    free = ~clamped_set(x)
+    return x, free, _masked_cholesky(H, free)
+
+
+def backward_pass(
+    A: jax.Array,
+    B: jax.Array,
+    cost: CostDerivatives,
+    mu: jax.Array,
+    du_lower: jax.Array,
+    du_upper: jax.Array,
+) -> BackwardPass:
+    """Riccati recursion from ``t = T-1`` down to 0.
+
+    Args:
+      A: ``[T, nx, nx]``. B: ``[T, nx, nu]``. cost: the cost expansion.
+      mu: Levenberg-Marquardt regularisation on ``V_xx`` (scalar >= 0).
+      du_lower, du_upper: bounds on the control change ``[T, nu]``
+        (``u_lower - U_t``, ``u_upper - U_t``).
+    """
+    nx = A.shape[-1]
+    eye_x = jnp.eye(nx, dtype=A.dtype)
+
+    def step(carry, inputs):
+        Vx, Vxx, ok = carry
+        A_t, B_t, lx, lu, lxx, luu, lux, lo, hi = inputs
+        Qx = lx + A_t.T @ Vx
+        Qu = lu + B_t.T @ Vx
+        Qxx = lxx + A_t.T @ Vxx @ A_t
+        Quu = luu + B_t.T @ Vxx @ B_t
+        Qux = lux + B_t.T @ Vxx @ A_t
+        Vxx_reg = Vxx + mu * eye_x
+        Quu_reg = luu + B_t.T @ Vxx_reg @ B_t
+        Quu_reg = 0.5 * (Quu_reg + Quu_reg.T)
+        Qux_reg = lux + B_t.T @ Vxx_reg @ A_t
+
+        L_full = jnp.linalg.cholesky(Quu_reg)
+        pd = jnp.all(jnp.isfinite(L_full))
+        # With a non-PD Quu the QP is meaningless; solve with identity instead and flag.
+        H = jnp.where(pd, Quu_reg, jnp.eye(Quu_reg.shape[0], dtype=Quu_reg.dtype))
+        k, free, L = box_qp(H, Qu, lo, hi, jnp.zeros_like(Qu))
+        K = -jax.scipy.linalg.cho_solve((L, True), jnp.where(free[:, None], Qux_reg, 0.0))
+        K = jnp.where(free[:, None], K, 0.0)
+
+        Vx_new = Qx + K.T @ Quu @ k + K.T @ Qu + Qux.T @ k
+        Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+        Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
+        expected = jnp.stack([k @ Qu, 0.5 * k @ Quu @ k])
+        finite = jnp.all(jnp.isfinite(Vxx_new)) & jnp.all(jnp.isfinite(Vx_new))
+        ok = ok & pd & finite
+        out = (k, K, Quu_reg, Qux_reg, Qxx, free, expected)
+        return (Vx_new, Vxx_new, ok), out
+
+    Vx_T, Vxx_T = cost.lx[-1], cost.lxx[-1]
+    inputs = (A, B, cost.lx[:-1], cost.lu, cost.lxx[:-1], cost.luu, cost.lux, du_lower, du_upper)
+    (_, _, ok), (k, K, Quu, Qux, Qxx, free, expected) = jax.lax.scan(
+        step, (Vx_T, Vxx_T, jnp.ones((), bool)), inputs, reverse=True
+    )
+    return BackwardPass(k, K, Quu, Qux, Qxx, free, jnp.sum(expected, axis=0), ok)

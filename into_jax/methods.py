@@ -1,0 +1,40 @@
+"""Method registry: ``make_controller("into", task, lambda_=0.2)``.
+
+A task's ``defaults[method]`` supply the paper's hyperparameters; keyword
+overrides win.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from into_jax.controller import Controller
+from into_jax.ilqg import ilqg
+from into_jax.into import into
+from into_jax.mppi import mppi
+from into_jax.naive import naive
+from into_jax.task import Task
+
+METHODS: dict[str, Callable[..., Controller]] = {
+    "into": into,
+    "mppi": mppi,
+    "naive": naive,
+    "ilqg": ilqg,
+}
+
+
+def names() -> list[str]:
+    return list(METHODS)
+
+
+def hyperparameters(method: str, task: Task, **overrides: Any) -> dict[str, Any]:
+    """The task's defaults for ``method`` updated by ``overrides``."""
+    if method not in METHODS:
+        raise ValueError(f"method: unknown method {method!r}; known: {', '.join(METHODS)}")
+    return {**task.defaults.get(method, {}), **overrides}
+
+
+def make_controller(method: str, task: Task, **overrides: Any) -> Controller:
+    """Builds the controller ``method`` for ``task`` with its default hyperparameters."""
+    return METHODS[method](task, **hyperparameters(method, task, **overrides))

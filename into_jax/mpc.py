@@ -1,0 +1,162 @@
+"""A thin receding-horizon driver (the paper's Algorithm 1 loop).
+
+* :func:`make_mpc_step` jits one control step of controller + plant;
+* :func:`run_episode` is a whole episode as one pure function (``lax.while_loop``
+  over control steps), ``vmap``-able over seeds. It stops once the task's success
+  criterion has held for ``success_hold_steps`` consecutive steps, so cost is only
+  counted until completion; under ``vmap`` the loop runs until every seed is done
+  or the budget is spent.
+
+The plant is the task's own MJX control step; the executed cost is the smooth
+running cost ``l(x_t, u_t)`` (the objective all methods share).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from into_jax.controller import Controller
+from into_jax.task import Task
+
+
+class EpisodeResult(NamedTuple):
+    """One closed-loop episode.
+
+    Attributes:
+      X: visited states ``[N+1, nx]`` (rows after completion repeat the last state).
+      U: applied controls ``[N, nu]`` (zero after completion).
+      costs: running cost per step ``[N]`` (zero after completion).
+      total_cost: sum of ``costs`` (cost until completion).
+      success: the criterion held for ``success_hold_steps`` within the budget.
+      steps: control steps run (until completion, or ``N``).
+      guard_steps: steps where a NaN guard fired (derivatives, samples or plant).
+      plant_nonfinite: the plant state became non-finite and the episode stopped.
+    """
+
+    X: jax.Array
+    U: jax.Array
+    costs: jax.Array
+    total_cost: jax.Array
+    success: jax.Array
+    steps: jax.Array
+    guard_steps: jax.Array
+    plant_nonfinite: jax.Array
+
+
+def guard_fired(info: Any) -> jax.Array:
+    """Whether any NaN guard reported in a controller's ``info`` fired this step."""
+    flags = [jnp.zeros((), bool)]
+    for name in ("fallback", "nonfinite"):
+        if hasattr(info, name):
+            flags.append(jnp.asarray(getattr(info, name)))
+    sub = getattr(info, "ilqg", None)
+    if sub is not None:
+        flags.append(jnp.asarray(sub.nonfinite))
+    return jnp.any(jnp.stack(flags))
+
+
+def make_mpc_step(task: Task, controller: Controller) -> Callable:
+    """Jitted ``(state, x, key) -> (u, state, info, x_next)``: plan, then step the plant."""
+
+    def mpc_step(state, x, key):
+        u, state, info = controller.step(state, x, key)
+        return u, state, info, task.step(x, u)
+
+    return jax.jit(mpc_step)
+
+
+def run_episode(
+    task: Task,
+    controller: Controller,
+    x0: jax.Array,
+    key: jax.Array,
+    num_steps: int | None = None,
+    U0: jax.Array | None = None,
+) -> EpisodeResult:
+    """Runs one closed-loop episode; pure and jittable (``num_steps`` is static).
+
+    Args:
+      task: the task (plant, cost and success criterion).
+      controller: any controller (``init``/``step``).
+      x0: initial state ``[nx]``.
+      key: PRNG key for the samplers.
+      num_steps: budget ``N`` of control steps (default ``task.episode_steps``).
+      U0: optional warm start ``[T, nu]``.
+    """
+    task.check_state(x0, "x0")
+    N = int(task.episode_steps if num_steps is None else num_steps)
+    if N < 1:
+        raise ValueError(f"num_steps: must be >= 1, got {N}")
+    dtype = x0.dtype
+    ctrl_state = controller.init(U0)
+    carry = dict(
+        t=jnp.zeros((), jnp.int32),
+        x=x0,
+        ctrl=ctrl_state,
+        key=key,
+        hold=jnp.zeros((), jnp.int32),
+        done=jnp.zeros((), bool),
+        broken=jnp.zeros((), bool),
+        total=jnp.zeros((), dtype),
+        guards=jnp.zeros((), jnp.int32),
+        X=jnp.zeros((N + 1, task.nx), dtype).at[0].set(x0),
+        U=jnp.zeros((N, task.nu), dtype),
+        costs=jnp.zeros((N,), dtype),
+    )
+
+    def cond(c):
+        return (c["t"] < N) & ~c["done"] & ~c["broken"]
+
+    def body(c):
+        key, sub = jax.random.split(c["key"])
+        u, ctrl, info = controller.step(c["ctrl"], c["x"], sub)
+        x_next = task.step(c["x"], u)
+        broken = ~jnp.all(jnp.isfinite(x_next))
+        x_next = jnp.where(broken, c["x"], x_next)
+        cost = task.running_cost(c["x"], u).astype(dtype)
+        hold = jnp.where(task.success(x_next), c["hold"] + 1, 0)
+        t = c["t"]
+        return dict(
+            t=t + 1,
+            x=x_next,
+            ctrl=ctrl,
+            key=key,
+            hold=hold,
+            done=hold >= task.success_hold_steps,
+            broken=broken,
+            total=c["total"] + cost,
+            guards=c["guards"] + (guard_fired(info) | broken).astype(jnp.int32),
+            X=c["X"].at[t + 1].set(x_next),
+            U=c["U"].at[t].set(u),
+            costs=c["costs"].at[t].set(cost),
+        )
+
+    c = jax.lax.while_loop(cond, body, carry)
+    # Rows after completion hold the final state, so plots need no masking.
+    idx = jnp.arange(N + 1)
+    X = jnp.where((idx <= c["t"])[:, None], c["X"], c["x"])
+    return EpisodeResult(
+        X, c["U"], c["costs"], c["total"], c["done"], c["t"], c["guards"], c["broken"]
+    )
+
+
+def run_episodes(
+    task: Task,
+    controller: Controller,
+    x0s: jax.Array,
+    keys: jax.Array,
+    num_steps: int | None = None,
+) -> EpisodeResult:
+    """``vmap`` of :func:`run_episode` over seeds: ``x0s: [S, nx]``, ``keys: [S, ...]``."""
+    return jax.vmap(lambda x0, key: run_episode(task, controller, x0, key, num_steps))(x0s, keys)
+
+
+def seed_inputs(task: Task, seeds: Any) -> tuple[jax.Array, jax.Array]:
+    """Per-seed initial states and sampler keys: ``([S, nx], [S, 2])``."""
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, jnp.uint32))
+    init_keys, run_keys = jax.vmap(jax.random.split, out_axes=1)(keys)
+    return jax.vmap(task.initial_state)(init_keys), run_keys

@@ -1,0 +1,33 @@
+"""MPPI (Williams et al. 2017): the KL-control sampler with ``k = 0`` and no iLQG.
+
+Samples ``V ~ N(U, Sigma)`` around the shifted previous plan and averages them with
+``w ∝ exp(-S/lambda - sum_t (U_t' Sigma^-1 v_t - 1/2 U_t' Sigma^-1 U_t))``
+(:func:`into_jax.sampler.log_weights` at ``k = 0``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from into_jax.controller import Controller
+from into_jax.into import sampler_controller
+from into_jax.task import Task
+
+
+def mppi(task: Task, *, num_samples: int, lambda_: float, noise_sigma: Any = 0.25) -> Controller:
+    """The MPPI controller.
+
+    Args:
+      task: the task (its inference cost is the sample cost).
+      num_samples: samples per step ``K >= 1``.
+      lambda_: temperature ``> 0``.
+      noise_sigma: sampling covariance (scalar, ``[nu]`` or ``[nu, nu]``).
+    """
+    return sampler_controller(
+        task,
+        num_samples=num_samples,
+        lambda_=lambda_,
+        noise_sigma=noise_sigma,
+        use_ilqg=False,
+        k=0.0,
+    )

@@ -1,0 +1,38 @@
+"""The naive combination of the paper's Section V.
+
+iLQG's output is MPPI's sampling mean, and MPPI's output (shifted) warm-starts
+iLQG at the next step. The weights are plain MPPI weights (``k = 0``) around that
+mean: the samples never learn how confident iLQG is.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from into_jax.controller import Controller
+from into_jax.into import sampler_controller
+from into_jax.task import Task
+
+
+def naive(
+    task: Task, *, num_samples: int, lambda_: float, noise_sigma: Any = 0.25, **ilqg_kwargs: Any
+) -> Controller:
+    """The naive combination controller.
+
+    Args:
+      task: the task.
+      num_samples: MPPI samples per step ``K >= 1``.
+      lambda_: MPPI temperature ``> 0``.
+      noise_sigma: sampling covariance.
+      **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
+    """
+    return sampler_controller(
+        task,
+        num_samples=num_samples,
+        lambda_=lambda_,
+        noise_sigma=noise_sigma,
+        use_ilqg=True,
+        k=0.0,
+        sample_around="ilqg",
+        ilqg_kwargs=ilqg_kwargs,
+    )

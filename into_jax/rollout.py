@@ -1,0 +1,96 @@
+"""Rollouts: a ``lax.scan`` of the control step, ``vmap``ped over samples.
+
+Shapes: ``T`` horizon, ``nx`` state, ``nu`` control, ``nf`` contact features,
+``K`` samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from into_jax.task import Task
+
+
+class Trajectory(NamedTuple):
+    """One rollout.
+
+    Attributes:
+      X: states ``[T+1, nx]`` (``X[0] = x0``).
+      U: the controls applied ``[T, nu]``.
+      running_costs: smooth running cost ``l(x_t, u_t)``: ``[T]``.
+      terminal_cost: smooth terminal cost ``l_T(x_T)``: ``[]``.
+      contact_costs: ``contact_cost(x_{t+1}, features_{t+1})``: ``[T]``.
+      features: contact features of ``x_1..x_T``: ``[T, nf]``.
+    """
+
+    X: jax.Array
+    U: jax.Array
+    running_costs: jax.Array
+    terminal_cost: jax.Array
+    contact_costs: jax.Array
+    features: jax.Array
+
+    @property
+    def smooth_cost(self) -> jax.Array:
+        """``J = sum_t l(x_t, u_t) + l_T(x_T)``, the cost iLQG minimises."""
+        return jnp.sum(self.running_costs, axis=-1) + self.terminal_cost
+
+    @property
+    def inference_cost(self) -> jax.Array:
+        """``S = J + sum_t contact_cost``, the cost the samplers weight by."""
+        return self.smooth_cost + jnp.sum(self.contact_costs, axis=-1)
+
+
+def simulate(
+    task: Task,
+    x0: jax.Array,
+    policy: Callable[[jax.Array, jax.Array], jax.Array],
+    horizon: int,
+) -> Trajectory:
+    """Closed-loop rollout ``u_t = policy(t, x_t)`` for ``horizon`` steps."""
+
+    def body(x, t):
+        u = policy(t, x)
+        x_next, feats = task.step_with_data(x, u)
+        step_costs = (task.running_cost(x, u), task.contact_cost(x_next, feats))
+        return x_next, (x_next, u, step_costs, feats)
+
+    x_T, (Xs, U, (running, contact), feats) = jax.lax.scan(body, x0, jnp.arange(horizon))
+    X = jnp.concatenate([x0[None], Xs], axis=0)
+    return Trajectory(X, U, running, task.terminal_cost(x_T), contact, feats)
+
+
+def rollout(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
+    """Open-loop rollout of the plan ``U: [T, nu]`` from ``x0: [nx]``."""
+    return simulate(task, x0, lambda t, x: U[t], U.shape[0])
+
+
+def rollout_batch(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
+    """``vmap`` of :func:`rollout` over plans ``U: [K, T, nu]``; fields gain a leading ``K``."""
+    return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, U)
+
+
+def rollout_feedback(
+    task: Task,
+    x0: jax.Array,
+    U: jax.Array,
+    X_ref: jax.Array,
+    K: jax.Array,
+    k: jax.Array,
+    alpha: jax.Array,
+) -> Trajectory:
+    """iLQG's forward pass: ``u_t = clip(U_t + alpha k_t + K_t (x_t - X_ref_t))``.
+
+    Args:
+      U: nominal controls ``[T, nu]``. X_ref: nominal states ``[T+1, nx]``.
+      K: feedback gains ``[T, nu, nx]``. k: feedforward ``[T, nu]``. alpha: step size.
+    """
+
+    def policy(t, x):
+        return task.clip_controls(U[t] + alpha * k[t] + K[t] @ (x - X_ref[t]))
+
+    return simulate(task, x0, policy, U.shape[0])

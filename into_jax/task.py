@@ -1,0 +1,316 @@
+"""A control task: an MJCF model plus its costs, goal and success criterion.
+
+A :class:`Task` owns the MuJoCo model (C and MJX), the dynamics of one control
+step, and two costs over a trajectory ``(x_0..x_T, u_0..u_{T-1})``:
+
+* the **smooth cost**, which iLQG differentiates::
+
+      J(X, U) = sum_{t<T} running_cost(x_t, u_t) + terminal_cost(x_T)
+
+* the **inference cost** ``S``, which the samplers weight by. It is the smooth cost
+  plus non-differentiable terms read from MJX's contact arrays::
+
+      S(X, U) = J(X, U) + sum_{t=1..T} contact_cost(x_t, contact_features(data_t))
+
+  where ``data_t`` is the ``mjx.Data`` that produced ``x_t``. (The term of ``x_0``
+  would be the same for every sample and cancels in the weights.)
+
+Build tasks from any MJCF with :func:`make_task`; the paper's four live in the
+``tasks`` package.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from into_jax import dynamics
+
+RunningCost = Callable[[jax.Array, jax.Array], jax.Array]
+TerminalCost = Callable[[jax.Array], jax.Array]
+ContactFeatures = Callable[[mjx.Data], jax.Array]
+ContactCost = Callable[[jax.Array, jax.Array], jax.Array]
+SuccessFn = Callable[[jax.Array], jax.Array]
+
+# Geom types that MJX's jax backend collides with every other primitive it supports.
+_COLLIDABLE_TYPES = {
+    mujoco.mjtGeom.mjGEOM_PLANE: "plane",
+    mujoco.mjtGeom.mjGEOM_SPHERE: "sphere",
+    mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
+    mujoco.mjtGeom.mjGEOM_BOX: "box",
+}
+METHODS = ("into", "mppi", "naive", "ilqg")
+
+
+def _no_contact_features(data: mjx.Data) -> jax.Array:
+    del data
+    return jnp.zeros((0,))
+
+
+def _no_contact_cost(x: jax.Array, features: jax.Array) -> jax.Array:
+    del features
+    return jnp.zeros((), x.dtype)
+
+
+def load_mjcf(mjcf: str | os.PathLike) -> mujoco.MjModel:
+    """Parses an MJCF file path or XML string, with MuJoCo's message on failure."""
+    text = os.fspath(mjcf)
+    try:
+        if text.lstrip().startswith("<"):
+            return mujoco.MjModel.from_xml_string(text)
+        if not os.path.exists(text):
+            raise ValueError(f"mjcf: no such file {text!r} (and it is not an XML string)")
+        return mujoco.MjModel.from_xml_path(text)
+    except ValueError as err:  # MuJoCo raises ValueError with its parse message.
+        if str(err).startswith("mjcf:"):
+            raise
+        raise ValueError(f"mjcf: MuJoCo could not load the model: {err}") from err
+
+
+def check_collision_geometry(mj_model: mujoco.MjModel) -> None:
+    """Raises ``ValueError`` for collidable geoms that MJX (jax impl) cannot collide."""
+    bad = []
+    for i in range(mj_model.ngeom):
+        collides = mj_model.geom_contype[i] != 0 or mj_model.geom_conaffinity[i] != 0
+        gtype = mujoco.mjtGeom(int(mj_model.geom_type[i]))
+        if collides and gtype not in _COLLIDABLE_TYPES:
+            name = mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, i) or f"#{i}"
+            bad.append(f"{name} ({gtype.name})")
+    if bad:
+        raise ValueError(
+            "mjcf: geometry MJX cannot fully collide: "
+            + ", ".join(bad)
+            + ". Use spheres, capsules, boxes and planes for collision geometry, or set "
+            'contype="0" conaffinity="0" on visual-only geoms.'
+        )
+
+
+def _check_scalar_fn(fn: Callable, name: str, *args: jax.ShapeDtypeStruct) -> None:
+    if not callable(fn):
+        raise TypeError(f"{name}: expected a callable, got {type(fn).__name__}")
+    try:
+        out = jax.eval_shape(fn, *args)
+    except Exception as err:  # noqa: BLE001 - report any tracing failure with its cause
+        shapes = ", ".join(str(a.shape) for a in args)
+        raise ValueError(
+            f"{name}: failed when called with arrays of shapes {shapes}: {err}"
+        ) from err
+    if not isinstance(out, jax.ShapeDtypeStruct) or out.shape != ():
+        shape = getattr(out, "shape", type(out).__name__)
+        raise ValueError(f"{name}: must return a scalar, returned shape {shape}")
+    if not jnp.issubdtype(out.dtype, jnp.floating):
+        raise ValueError(f"{name}: must return a float scalar, returned dtype {out.dtype}")
+
+
+class Task:
+    """An optimal-control task on an MJX model.
+
+    Attributes:
+      name: registry name.
+      mj_model: the C ``mujoco.MjModel``.
+      model: the ``mjx.Model``.
+      template: a fresh ``mjx.Data`` that every control step starts from.
+      layout: sizes ``(nq, nv, na)`` of the state vector.
+      nx, nu: state and control dimensions.
+      dt: duration of one control step (``n_substeps * timestep``).
+      horizon: planning horizon ``T`` in control steps.
+      episode_steps: control steps in one episode (the budget for success).
+      u_lower, u_upper: ``[nu]`` control bounds (``+-inf`` where unlimited).
+      x0: nominal initial state ``[nx]``.
+      goal: goal state ``[nx]`` (informative; costs define the task).
+      success_hold_steps: ``success`` must hold this many consecutive steps.
+      defaults: per-method hyperparameters, ``{"into": {...}, "mppi": {...}, ...}``.
+    """
+
+    def __init__(
+        self,
+        mj_model: mujoco.MjModel,
+        *,
+        name: str,
+        running_cost: RunningCost,
+        terminal_cost: TerminalCost,
+        horizon: int,
+        episode_steps: int,
+        x0: Any,
+        success: SuccessFn,
+        success_hold_steps: int = 1,
+        contact_features: ContactFeatures | None = None,
+        contact_cost: ContactCost | None = None,
+        n_substeps: int = 1,
+        init_noise: Any = 0.0,
+        goal: Any = None,
+        defaults: Mapping[str, Mapping[str, Any]] | None = None,
+    ):
+        if not isinstance(mj_model, mujoco.MjModel):
+            raise TypeError(f"mj_model: expected mujoco.MjModel, got {type(mj_model).__name__}")
+        check_collision_geometry(mj_model)
+        for arg, value in (
+            ("horizon", horizon),
+            ("episode_steps", episode_steps),
+            ("n_substeps", n_substeps),
+            ("success_hold_steps", success_hold_steps),
+        ):
+            if not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{arg}: must be an integer >= 1, got {value!r}")
+        if mj_model.nu < 1:
+            raise ValueError("mj_model: the model has no actuators (nu = 0); nothing to control")
+        self.name = name
+        self.mj_model = mj_model
+        try:
+            self.model = mjx.put_model(mj_model, impl="jax")
+        except NotImplementedError as err:
+            raise ValueError(f"mjcf: MJX does not support this model: {err}") from err
+        self.template = mjx.make_data(self.model, impl="jax")
+        self.layout = dynamics.state_layout(mj_model)
+        self.nx = self.layout.size
+        self.nu = int(mj_model.nu)
+        self.n_substeps = int(n_substeps)
+        self.dt = float(mj_model.opt.timestep) * self.n_substeps
+        self.horizon = int(horizon)
+        self.episode_steps = int(episode_steps)
+        self.success_hold_steps = int(success_hold_steps)
+
+        limited = np.asarray(mj_model.actuator_ctrllimited, bool)
+        ctrlrange = np.asarray(mj_model.actuator_ctrlrange, np.float64)
+        self.u_lower = jnp.asarray(np.where(limited, ctrlrange[:, 0], -np.inf), jnp.float32)
+        self.u_upper = jnp.asarray(np.where(limited, ctrlrange[:, 1], np.inf), jnp.float32)
+
+        self.x0 = self._vector(x0, "x0")
+        self.goal = None if goal is None else self._vector(goal, "goal")
+        self.init_noise = jnp.broadcast_to(jnp.asarray(init_noise, jnp.float32), (self.nx,))
+
+        self.running_cost = running_cost
+        self.terminal_cost = terminal_cost
+        self.success = success
+        self.contact_features = contact_features or _no_contact_features
+        self.contact_cost = contact_cost or _no_contact_cost
+        self.defaults = (
+            {m: dict(defaults.get(m, {})) for m in METHODS}
+            if defaults
+            else {m: {} for m in METHODS}
+        )
+        self._check_functions()
+
+    def _vector(self, value: Any, arg: str) -> jax.Array:
+        arr = jnp.asarray(value, jnp.float32)
+        if arr.shape != (self.nx,):
+            raise ValueError(f"{arg}: expected shape ({self.nx},) = nq+nv+na, got {arr.shape}")
+        return arr
+
+    def _check_functions(self) -> None:
+        x = jax.ShapeDtypeStruct((self.nx,), jnp.float32)
+        u = jax.ShapeDtypeStruct((self.nu,), jnp.float32)
+        _check_scalar_fn(self.running_cost, "running_cost", x, u)
+        _check_scalar_fn(self.terminal_cost, "terminal_cost", x)
+        try:
+            feats = jax.eval_shape(lambda: self.step_with_data(self.x0, jnp.zeros(self.nu))[1])
+        except Exception as err:  # noqa: BLE001
+            raise ValueError(f"contact_features: failed on the model's mjx.Data: {err}") from err
+        if not isinstance(feats, jax.ShapeDtypeStruct) or feats.ndim != 1:
+            shape = getattr(feats, "shape", type(feats).__name__)
+            raise ValueError(f"contact_features: must return a 1-D array, returned shape {shape}")
+        _check_scalar_fn(
+            self.contact_cost, "contact_cost", x, jax.ShapeDtypeStruct(feats.shape, feats.dtype)
+        )
+        out = jax.eval_shape(self.success, x)
+        if out.shape != ():
+            raise ValueError(f"success: must return a scalar bool, returned shape {out.shape}")
+
+    # Dynamics -----------------------------------------------------------------
+    def step_with_data(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """One control step: ``(x [nx], u [nu]) -> (x_next [nx], features [nf])``."""
+        x_next, data = dynamics.control_step(
+            self.model, self.template, self.layout, self.n_substeps, x, u
+        )
+        return x_next.astype(x.dtype), self.contact_features(data)
+
+    def step(self, x: jax.Array, u: jax.Array) -> jax.Array:
+        """One control step ``f(x, u)``: ``[nx], [nu] -> [nx]``."""
+        x_next, _ = dynamics.control_step(
+            self.model, self.template, self.layout, self.n_substeps, x, u
+        )
+        return x_next.astype(x.dtype)
+
+    def clip_controls(self, u: jax.Array) -> jax.Array:
+        return jnp.clip(u, self.u_lower.astype(u.dtype), self.u_upper.astype(u.dtype))
+
+    def initial_state(self, key: jax.Array) -> jax.Array:
+        """``x0`` plus a per-seed perturbation ``init_noise * N(0, I)``: ``[nx]``."""
+        return self.x0 + self.init_noise * jax.random.normal(key, (self.nx,), self.x0.dtype)
+
+    # Validation helpers used by the algorithms --------------------------------
+    def check_state(self, x: Any, arg: str = "x") -> None:
+        shape = jnp.shape(x)
+        if shape != (self.nx,):
+            raise ValueError(f"{arg}: expected a state of shape ({self.nx},), got {shape}")
+
+    def check_plan(self, U: Any, arg: str = "U") -> None:
+        shape = jnp.shape(U)
+        if shape != (self.horizon, self.nu):
+            raise ValueError(
+                f"{arg}: expected controls of shape (horizon, nu) = "
+                f"({self.horizon}, {self.nu}), got {shape}"
+            )
+
+    def __repr__(self) -> str:
+        return (
+            f"Task(name={self.name!r}, nx={self.nx}, nu={self.nu}, horizon={self.horizon}, "
+            f"dt={self.dt}, episode_steps={self.episode_steps})"
+        )
+
+
+def make_task(mjcf: str | os.PathLike | mujoco.MjModel, **kwargs: Any) -> Task:
+    """Builds a :class:`Task` from an MJCF file path, XML string or ``MjModel``.
+
+    Args:
+      mjcf: path to an ``.xml`` file, an XML string, or a loaded ``mujoco.MjModel``.
+      **kwargs: the keyword arguments of :class:`Task` (``running_cost``,
+        ``terminal_cost``, ``horizon``, ``episode_steps``, ``x0``, ``success``, and
+        optionally ``contact_features``, ``contact_cost``, ``defaults``, ...).
+        ``name`` defaults to the model's name.
+
+    Raises:
+      ValueError: the MJCF does not parse (MuJoCo's message is included), uses
+        geometry MJX cannot collide, or a cost returns the wrong shape.
+    """
+    mj_model = mjcf if isinstance(mjcf, mujoco.MjModel) else load_mjcf(mjcf)
+    kwargs.setdefault("name", mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_MODEL, 0) or "custom")
+    return Task(mj_model, **kwargs)
+
+
+# Contact helpers -----------------------------------------------------------------
+def geom_ids(mj_model: mujoco.MjModel, names: list[str]) -> np.ndarray:
+    """Geom ids of ``names``; ``ValueError`` for an unknown name."""
+    ids = []
+    for n in names:
+        i = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, n)
+        if i < 0:
+            raise ValueError(f"geom: no geom named {n!r} in the model")
+        ids.append(i)
+    return np.asarray(ids, np.int32)
+
+
+def _contact(data: mjx.Data):
+    impl = getattr(data, "_impl", None)
+    return impl.contact if impl is not None and hasattr(impl, "contact") else data.contact
+
+
+def min_pair_distance(data: mjx.Data, geoms_a: np.ndarray, geoms_b: np.ndarray) -> jax.Array:
+    """Smallest signed contact distance between any geom of ``a`` and any of ``b``.
+
+    MJX keeps a fixed-size contact list of every candidate pair; ``dist < 0`` is
+    penetration. Returns ``+inf`` when no candidate pair links the two sets.
+    """
+    contact = _contact(data)
+    g1, g2 = contact.geom[:, 0], contact.geom[:, 1]
+    in_a1, in_b2 = jnp.isin(g1, geoms_a), jnp.isin(g2, geoms_b)
+    in_b1, in_a2 = jnp.isin(g1, geoms_b), jnp.isin(g2, geoms_a)
+    pair = (in_a1 & in_b2) | (in_b1 & in_a2)
+    return jnp.min(jnp.where(pair, contact.dist, jnp.inf), initial=jnp.inf)

@@ -1,0 +1,34 @@
+"""Task registry: ``tasks.names()`` and ``tasks.get(name, **overrides)``.
+
+One module per task with its MJCF beside it; each has ``default_config()`` and
+``make(**overrides)``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from into_jax.task import Task
+
+_REGISTRY = {
+    "cartpole": "tasks.cartpole",
+}
+
+
+def names() -> list[str]:
+    """Registered task names."""
+    return list(_REGISTRY)
+
+
+def get(name: str, **overrides: Any) -> Task:
+    """Builds the task ``name``; overrides replace entries of its ``default_config()``."""
+    if name not in _REGISTRY:
+        raise ValueError(f"task: unknown task {name!r}; known tasks: {', '.join(_REGISTRY)}")
+    return importlib.import_module(_REGISTRY[name]).make(**overrides)
+
+
+def default_config(name: str) -> dict[str, Any]:
+    if name not in _REGISTRY:
+        raise ValueError(f"task: unknown task {name!r}; known tasks: {', '.join(_REGISTRY)}")
+    return importlib.import_module(_REGISTRY[name]).default_config()

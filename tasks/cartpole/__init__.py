@@ -1,0 +1,74 @@
+"""Cartpole swing-up (the paper's Section V-A).
+
+State ``x = (cart x, pole angle, cart velocity, pole angular velocity)``; angle 0 is
+upright (the goal), ``pi`` hanging down (the start). Costs are the paper's::
+
+    l(x, u) = x' Q x + u' R u,   Q   = diag(1e3, 5e2, 0, 0)
+    l_T(x)  = x' Q_T x,          Q_T = diag(1e5, 5e4, 5e2, 5e2)
+
+``R = 0.1 I`` is ours (the paper gives none); it keeps ``Quu`` positive definite
+where the actuator saturates. No contacts, so the inference cost equals the
+smooth cost.
+
+Success: ``|wrap(angle)| < 0.2`` rad, ``|angular velocity| < 1.5`` rad/s and
+``|cart x| < 0.5`` m, held for 0.5 s (50 steps), within 1500 steps (15 s).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax.numpy as jnp
+
+from into_jax.task import Task, load_mjcf
+
+XML = os.path.join(os.path.dirname(__file__), "cartpole.xml")
+
+Q = jnp.diag(jnp.array([1e3, 5e2, 0.0, 0.0]))
+Q_T = jnp.diag(jnp.array([1e5, 5e4, 5e2, 5e2]))
+R = 0.1 * jnp.eye(1)
+
+
+def default_config() -> dict[str, Any]:
+    """The paper's settings for this task (``tasks.get`` overrides any of them)."""
+    return dict(
+        horizon=75,  # 0.75 s at dt = 0.01
+        episode_steps=1500,
+        success_hold_steps=50,
+        init_noise=(0.02, 0.05, 0.02, 0.05),
+        defaults={
+            "into": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
+            "mppi": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
+            "naive": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
+            "ilqg": dict(),
+        },
+    )
+
+
+def running_cost(x, u):
+    return x @ Q.astype(x.dtype) @ x + u @ R.astype(u.dtype) @ u
+
+
+def terminal_cost(x):
+    return x @ Q_T.astype(x.dtype) @ x
+
+
+def success(x):
+    angle = jnp.arctan2(jnp.sin(x[1]), jnp.cos(x[1]))
+    return (jnp.abs(angle) < 0.2) & (jnp.abs(x[3]) < 1.5) & (jnp.abs(x[0]) < 0.5)
+
+
+def make(**overrides: Any) -> Task:
+    """The cartpole task; keyword overrides replace entries of :func:`default_config`."""
+    config = {**default_config(), **overrides}
+    return Task(
+        load_mjcf(XML),
+        name="cartpole",
+        running_cost=running_cost,
+        terminal_cost=terminal_cost,
+        success=success,
+        x0=jnp.array([0.0, jnp.pi, 0.0, 0.0]),
+        goal=jnp.zeros(4),
+        **config,
+    )
