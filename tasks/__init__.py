@@ -13,6 +13,9 @@ from into_jax.task import Task
 
 _REGISTRY = {
     "cartpole": "tasks.cartpole",
+    "finger_spinner": "tasks.finger_spinner",
+    "push_object": "tasks.push_object",
+    "obstacle_avoidance": "tasks.obstacle_avoidance",
 }
 
 

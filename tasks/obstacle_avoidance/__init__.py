@@ -1,0 +1,130 @@
+"""Obstacle avoidance (the paper's Section V-D).
+
+The push-object arm, without the ball, must reach a joint-space goal past four
+static spheres (model: ``obstacle_avoidance.xml``). State ``x = (q1, q2, q3, and their
+velocities)`` in R^6; start: 0 (arm straight along +x); goal
+``(3 pi + 0.3, 0, 0, 0, 0, 0)`` = ``(9.72, 0, 0, 0, 0, 0)``: one and a half turns of
+the first joint (the authors' and the paper's 9.72 rad; no angle wrapping).
+
+Smooth cost, the paper's Q (no distance-to-obstacle term, as in the paper)::
+
+    l(x, u) = (x - g)' Q (x - g) + u' R u,   Q   = diag(100, 10, 10, 0, 0, 0)
+    l_T(x)  = (x - g)' Q_T (x - g),          Q_T = diag(100, 100, 100, 10, 1, 1)
+
+``R = 0.1 I`` is ours (the paper gives none; as in the cartpole).
+
+Inference cost adds, at every ``x_{t+1}``, the authors' constant penalty::
+
+    contact_cost(x, f) = 5e5 * 1(arm touches an obstacle)
+
+with ``f = [d]``, the smallest signed distance between an arm capsule and an obstacle
+sphere from MJX's contact arrays, and "touches" meaning ``d < CONTACT_TOL = 1e-3`` m.
+(The paper writes the term as ``1(x) * error``; the authors' code charges 5e5, which we
+follow: a constant makes any touching sample lose to any clean one of similar cost.)
+
+Success (ours): ``|q1 - 9.72| < 0.2``, ``|q2|, |q3| < 0.3`` rad and every joint speed
+below 1 rad/s, held for 50 steps (0.5 s), within 1250 steps (12.5 s). The paper also
+requires no obstacle contact during the episode; ``success(x)`` sees only the state,
+so it checks the pose only. The contact history must be checked by the caller: the
+executed trajectory's states can be re-stepped through ``task.step_with_data`` and
+:func:`in_contact` applied to the features (or the driver extended to accumulate
+``contact_cost`` of the plant steps); an episode with any contact is a failure.
+
+Per-seed perturbation of ``x0``: N(0, 0.05^2) on the joint angles, none on velocities.
+
+Hyperparameters (the paper): InTO K = 50, beta = 20, lambda = 0.1, k = 1; MPPI
+K = 100, lambda = 0.1 (the naive combination as MPPI); Sigma = 0.25 I.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax.numpy as jnp
+import mujoco
+
+from into_jax.task import Task, geom_ids, load_mjcf, min_pair_distance
+
+XML = os.path.join(os.path.dirname(__file__), "obstacle_avoidance.xml")
+
+GOAL_Q1 = 3 * float(jnp.pi) + 0.3  # 9.7248 rad
+GOAL = jnp.array([GOAL_Q1, 0.0, 0.0, 0.0, 0.0, 0.0])
+X0 = jnp.zeros(6)
+Q = jnp.diag(jnp.array([100.0, 10.0, 10.0, 0.0, 0.0, 0.0]))
+Q_T = jnp.diag(jnp.array([100.0, 100.0, 100.0, 10.0, 1.0, 1.0]))
+R = 0.1 * jnp.eye(3)
+CONTACT_TOL = 1e-3
+CONTACT_PENALTY = 5e5
+ARM_GEOMS = ["link1", "link2", "link3"]
+OBSTACLE_GEOMS = ["obstacle1", "obstacle2", "obstacle3", "obstacle4"]
+
+
+def default_config() -> dict[str, Any]:
+    """The paper's settings for this task (``tasks.get`` overrides any of them)."""
+    return dict(
+        horizon=75,
+        episode_steps=1250,
+        success_hold_steps=50,
+        n_substeps=1,
+        init_noise=(0.05, 0.05, 0.05, 0.0, 0.0, 0.0),
+        defaults={
+            "into": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
+            "mppi": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
+            "naive": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
+            "ilqg": dict(),
+        },
+    )
+
+
+def running_cost(x, u):
+    e = x - GOAL.astype(x.dtype)
+    return e @ Q.astype(x.dtype) @ e + u @ R.astype(u.dtype) @ u
+
+
+def terminal_cost(x):
+    e = x - GOAL.astype(x.dtype)
+    return e @ Q_T.astype(x.dtype) @ e
+
+
+def in_contact(features):
+    """The arm touches an obstacle (``features[0]``: min arm-obstacle distance)."""
+    return features[0] < CONTACT_TOL
+
+
+def contact_cost(x, features):
+    return jnp.where(in_contact(features), CONTACT_PENALTY, 0.0).astype(x.dtype)
+
+
+def success(x):
+    pose = (
+        (jnp.abs(x[0] - GOAL_Q1) < 0.2) & (jnp.abs(x[1]) < 0.3) & (jnp.abs(x[2]) < 0.3)
+    )
+    return pose & jnp.all(jnp.abs(x[3:6]) < 1.0)
+
+
+def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
+    """The obstacle-avoidance task; keyword overrides replace entries of :func:`default_config`.
+
+    ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
+    keep the geom names.
+    """
+    config = {**default_config(), **overrides}
+    mj_model = load_mjcf(XML) if mj_model is None else mj_model
+    arm, obstacles = geom_ids(mj_model, ARM_GEOMS), geom_ids(mj_model, OBSTACLE_GEOMS)
+
+    def contact_features(data):
+        return jnp.reshape(min_pair_distance(data, arm, obstacles), (1,))
+
+    return Task(
+        mj_model,
+        name="obstacle_avoidance",
+        running_cost=running_cost,
+        terminal_cost=terminal_cost,
+        contact_features=contact_features,
+        contact_cost=contact_cost,
+        success=success,
+        x0=X0,
+        goal=GOAL,
+        **config,
+    )

@@ -1,0 +1,132 @@
+"""Push object (the paper's Section V-C).
+
+A 3-link planar arm pushes a ball on x/y slides towards a goal (model:
+``push_object.xml``). State ``x = (q1, q2, q3, ball x, ball y, and the 5 velocities)``
+in R^10; start: arm straight along +x, ball at (-0.15, 0.42) at rest (the authors');
+goal: ball at (0.25, -0.22) at rest. (The paper prints the goal as
+``(0, 0, 0, 0.25, -0.22, 0.022, 0, 0, 0, 0)``; the 0.022 sits on a velocity whose
+weight is 0, so it changes nothing, and we use 0.)
+
+Smooth cost, the paper's Q::
+
+    l(x, u) = (x - g)' Q (x - g) + u' R u,   Q   = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 5e2, 5e2)
+    l_T(x)  = (x - g)' Q_T (x - g),          Q_T = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 0, 0)
+
+``R = 0.1 I`` is ours (the paper gives none; as in the cartpole).
+
+Inference cost adds, at every ``x_{t+1}``::
+
+    contact_cost(x, f) = 1(no arm-ball contact) * (x - g)' Q (x - g)
+
+with ``f = [d]``, the smallest signed distance between an arm capsule and the ball from
+MJX's contact arrays, and contact meaning ``d < CONTACT_TOL = 1e-3`` m (see the
+finger-spinner task for why the millimetre and why the state-error quadratic).
+
+Success (ours): ball within 0.04 m of the goal (about its radius) and slower than
+0.05 m/s, held for 50 steps (0.5 s), within 2000 steps (20 s).
+
+Per-seed perturbation of ``x0``: N(0, 0.05^2) on the arm angles, N(0, 0.01^2) m on the
+ball position, none on velocities.
+
+Hyperparameters (the paper): InTO K = 50, beta = 1, lambda = 0.25, k = 1; MPPI
+K = 80, lambda = 0.25 (the naive combination as MPPI); Sigma = 0.25 I.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax.numpy as jnp
+import mujoco
+
+from into_jax.task import Task, geom_ids, load_mjcf, min_pair_distance
+
+XML = os.path.join(os.path.dirname(__file__), "push_object.xml")
+
+BALL_START = (-0.15, 0.42)
+BALL_GOAL = (0.25, -0.22)
+GOAL = jnp.array([0.0, 0.0, 0.0, *BALL_GOAL, 0.0, 0.0, 0.0, 0.0, 0.0])
+X0 = jnp.array([0.0, 0.0, 0.0, *BALL_START, 0.0, 0.0, 0.0, 0.0, 0.0])
+Q = jnp.diag(jnp.array([0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 5e2, 5e2]))
+Q_T = jnp.diag(jnp.array([0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 0.0, 0.0]))
+R = 0.1 * jnp.eye(3)
+CONTACT_TOL = 1e-3
+SUCCESS_RADIUS = 0.04
+SUCCESS_SPEED = 0.05
+ARM_GEOMS = ["link1", "link2", "link3"]
+OBJECT_GEOMS = ["ball"]
+
+
+def default_config() -> dict[str, Any]:
+    """The paper's settings for this task (``tasks.get`` overrides any of them)."""
+    return dict(
+        horizon=75,
+        episode_steps=2000,
+        success_hold_steps=50,
+        n_substeps=1,
+        init_noise=(0.05, 0.05, 0.05, 0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0),
+        defaults={
+            "into": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
+            "mppi": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
+            "naive": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
+            "ilqg": dict(),
+        },
+    )
+
+
+def state_error(x):
+    e = x - GOAL.astype(x.dtype)
+    return e @ Q.astype(x.dtype) @ e
+
+
+def running_cost(x, u):
+    return state_error(x) + u @ R.astype(u.dtype) @ u
+
+
+def terminal_cost(x):
+    e = x - GOAL.astype(x.dtype)
+    return e @ Q_T.astype(x.dtype) @ e
+
+
+def in_contact(features):
+    """The arm touches the ball (``features[0]``: min arm-ball distance)."""
+    return features[0] < CONTACT_TOL
+
+
+def contact_cost(x, features):
+    return jnp.where(in_contact(features), 0.0, 1.0).astype(x.dtype) * state_error(x)
+
+
+def success(x):
+    goal = jnp.asarray(BALL_GOAL, x.dtype)
+    near = jnp.linalg.norm(x[3:5] - goal) < SUCCESS_RADIUS
+    slow = jnp.linalg.norm(x[8:10]) < SUCCESS_SPEED
+    return near & slow
+
+
+def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
+    """The push-object task; keyword overrides replace entries of :func:`default_config`.
+
+    ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
+    keep the geom names.
+    """
+    config = {**default_config(), **overrides}
+    mj_model = load_mjcf(XML) if mj_model is None else mj_model
+    arm, ball = geom_ids(mj_model, ARM_GEOMS), geom_ids(mj_model, OBJECT_GEOMS)
+
+    def contact_features(data):
+        return jnp.reshape(min_pair_distance(data, arm, ball), (1,))
+
+    return Task(
+        mj_model,
+        name="push_object",
+        running_cost=running_cost,
+        terminal_cost=terminal_cost,
+        contact_features=contact_features,
+        contact_cost=contact_cost,
+        success=success,
+        x0=X0,
+        goal=GOAL,
+        **config,
+    )
