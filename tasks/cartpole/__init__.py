@@ -20,6 +20,7 @@ import os
 from typing import Any
 
 import jax.numpy as jnp
+import mujoco
 
 from into_jax.task import Task, load_mjcf
 
@@ -59,11 +60,14 @@ def success(x):
     return (jnp.abs(angle) < 0.2) & (jnp.abs(x[3]) < 1.5) & (jnp.abs(x[0]) < 0.5)
 
 
-def make(**overrides: Any) -> Task:
-    """The cartpole task; keyword overrides replace entries of :func:`default_config`."""
+def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
+    """The cartpole task; keyword overrides replace entries of :func:`default_config`.
+
+    ``mj_model`` replaces the bundled model (e.g. with other solver options).
+    """
     config = {**default_config(), **overrides}
     return Task(
-        load_mjcf(XML),
+        load_mjcf(XML) if mj_model is None else mj_model,
         name="cartpole",
         running_cost=running_cost,
         terminal_cost=terminal_cost,

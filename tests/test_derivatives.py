@@ -1,0 +1,95 @@
+"""jacfwd through the MJX control step against MuJoCo's C finite differences (x64)."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+import tasks
+from into_jax import derivatives
+from tasks import cartpole
+
+POINTS = [
+    ([0.0, np.pi, 0.0, 0.0], [0.3]),
+    ([0.2, 1.0, -0.5, 2.0], [-0.7]),
+    ([0.0, 0.1, 0.3, -1.0], [0.0]),
+]
+
+
+def _jacobians_x64(task):
+    f = jax.jit(lambda x, u: derivatives.step_jacobians(task, x, u))
+    out = []
+    for x, u in POINTS:
+        A, B = f(jnp.asarray(x, jnp.float64), jnp.asarray(u, jnp.float64))
+        assert A.dtype == jnp.float64
+        out.append((np.asarray(A), np.asarray(B)))
+    return out
+
+
+def _c_data(m, x, u):
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = x[:2], x[2:]
+    d.ctrl[:] = u
+    return d
+
+
+def test_jacfwd_matches_mjd_transitionFD_cartpole_euler_x64():
+    # mjd_transitionFD does not support RK4: compare on the same cartpole with Euler.
+    m = mujoco.MjModel.from_xml_path(cartpole.XML)
+    m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    with jax.enable_x64(True):
+        task = cartpole.make(mj_model=m)
+        jacobians = _jacobians_x64(task)
+    for (x, u), (A, B) in zip(POINTS, jacobians):
+        A_fd, B_fd = np.zeros((4, 4)), np.zeros((4, 1))
+        mujoco.mjd_transitionFD(m, _c_data(m, x, u), 1e-7, True, A_fd, B_fd, None, None)
+        np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-8)
+
+
+def test_jacfwd_matches_central_differences_of_c_mj_step_rk4_x64():
+    m = mujoco.MjModel.from_xml_path(cartpole.XML)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    with jax.enable_x64(True):
+        jacobians = _jacobians_x64(cartpole.make())
+
+    def f(x, u):
+        d = _c_data(m, x, u)
+        mujoco.mj_step(m, d)
+        return np.concatenate([d.qpos, d.qvel])
+
+    eps = 1e-6
+    for (x, u), (A, B) in zip(POINTS, jacobians):
+        x, u = np.asarray(x), np.asarray(u)
+        A_fd = np.stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in np.eye(4)], 1)
+        B_fd = np.stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in np.eye(1)], 1)
+        np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-8)
+
+
+def test_linearize_vmaps_over_time_and_guards_nonfinite():
+    task = tasks.get("cartpole", horizon=4)
+    X = jnp.tile(task.x0, (5, 1))
+    U = jnp.zeros((4, 1))
+    lin = jax.jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
+    assert lin.A.shape == (4, 4, 4) and lin.B.shape == (4, 4, 1)
+    assert not bool(lin.nonfinite)
+    # A NaN state makes the Jacobians NaN: they come back zeroed and flagged.
+    lin_nan = jax.jit(lambda X, U: derivatives.linearize(task, X, U))(X.at[2].set(jnp.nan), U)
+    assert bool(lin_nan.nonfinite)
+    assert bool(jnp.all(jnp.isfinite(lin_nan.A))) and bool(jnp.all(jnp.isfinite(lin_nan.B)))
+
+
+def test_quadratize_matches_closed_form():
+    task = tasks.get("cartpole", horizon=3)
+    X = jnp.arange(16.0).reshape(4, 4) / 10
+    U = jnp.array([[0.1], [-0.2], [0.3]])
+    cd = jax.jit(lambda X, U: derivatives.quadratize(task, X, U))(X, U)
+    Q, QT, R = map(np.asarray, (cartpole.Q, cartpole.Q_T, cartpole.R))
+    np.testing.assert_allclose(cd.lx[:-1], 2 * np.asarray(X[:-1]) @ Q, rtol=1e-6)
+    np.testing.assert_allclose(cd.lx[-1], 2 * QT @ np.asarray(X[-1]), rtol=1e-6)
+    np.testing.assert_allclose(cd.lxx[0], 2 * Q, rtol=1e-6)
+    np.testing.assert_allclose(cd.lxx[-1], 2 * QT, rtol=1e-6)
+    np.testing.assert_allclose(cd.luu[1], 2 * R, rtol=1e-6)
+    np.testing.assert_allclose(cd.lu, 2 * np.asarray(U) @ R, rtol=1e-6)
+    assert np.all(np.asarray(cd.lux) == 0)

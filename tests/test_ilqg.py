@@ -1,0 +1,129 @@
+"""iLQG against closed-form references (x64), and its guards."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from linear_models import POINT_MASS_XML, analytic_AB
+
+from into_jax import ilqg, lqr, make_task
+
+T = 20
+Q = np.diag([1.0, 2.0, 0.1, 0.1])
+Q_T = np.diag([50.0, 50.0, 5.0, 5.0])
+R = np.diag([0.3, 0.5])
+X0 = np.array([1.0, -0.5, 0.2, 0.3])
+
+
+def _lq_task():
+    Qj, QTj, Rj = jnp.asarray(Q), jnp.asarray(Q_T), jnp.asarray(R)
+    return make_task(
+        POINT_MASS_XML,
+        running_cost=lambda x, u: x @ Qj.astype(x.dtype) @ x + u @ Rj.astype(u.dtype) @ u,
+        terminal_cost=lambda x: x @ QTj.astype(x.dtype) @ x,
+        success=lambda x: jnp.linalg.norm(x) < 1e-2,
+        horizon=T,
+        episode_steps=50,
+        x0=X0,
+    )
+
+
+def riccati_lqr(A, B, x0):
+    """Finite-horizon discrete LQR for sum x'Qx + u'Ru + x_T' Q_T x_T."""
+    P = Q_T
+    gains = []
+    for _ in range(T):
+        K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ A + A.T @ P @ B @ K
+        gains.append(K)
+    gains = gains[::-1]
+    x, U = x0, []
+    for K in gains:
+        u = K @ x
+        U.append(u)
+        x = A @ x + B @ u
+    cost = None
+    return np.array(U), cost
+
+
+def test_one_iteration_reaches_lqr_optimum_x64():
+    A, B = analytic_AB()
+    U_star, _ = riccati_lqr(A, B, X0)
+    with jax.enable_x64(True):
+        task = _lq_task()
+        params = ilqg.make_params(iterations=1, mu_init=0.0, mu_min=0.0)
+        result = jax.jit(lambda x, U: ilqg.solve(task, x, U, params))(
+            jnp.asarray(X0), jnp.zeros((T, 2))
+        )
+        assert result.U.dtype == jnp.float64
+    assert bool(result.accepted) and bool(result.backward_pass_ok)
+    np.testing.assert_allclose(np.asarray(result.U), U_star, rtol=1e-8, atol=1e-10)
+    # The quadratic model is exact for LQ problems: predicted = actual reduction.
+    with jax.enable_x64(True):
+        from into_jax.rollout import rollout
+
+        cost0 = rollout(task, jnp.asarray(X0), jnp.zeros((T, 2))).smooth_cost
+    np.testing.assert_allclose(
+        float(result.expected_reduction), float(cost0 - result.cost), rtol=1e-8
+    )
+
+
+def test_box_qp_matches_bruteforce_and_unconstrained_newton():
+    H = jnp.array([[2.0, 0.5], [0.5, 1.0]])
+    g = jnp.array([-3.0, 0.2])
+    x, free, _ = jax.jit(lqr.box_qp)(H, g, -jnp.inf * jnp.ones(2), jnp.inf * jnp.ones(2),
+                                     jnp.zeros(2))
+    np.testing.assert_allclose(x, -np.linalg.solve(H, g), rtol=1e-6)
+    assert bool(jnp.all(free))
+    lo, hi = jnp.array([-1.0, -1.0]), jnp.array([1.0, 1.0])
+    x, free, _ = jax.jit(lqr.box_qp)(H, g, lo, hi, jnp.zeros(2))
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 801), np.linspace(-1, 1, 801)), -1).reshape(
+        -1, 2
+    )
+    vals = 0.5 * np.einsum("ni,ij,nj->n", grid, H, grid) + grid @ np.asarray(g)
+    best = grid[np.argmin(vals)]
+    np.testing.assert_allclose(np.asarray(x), best, atol=3e-3)
+    assert bool(free[1]) and not bool(free[0])  # x0 hits its upper bound
+
+
+def test_ilqg_respects_control_limits_and_improves_cartpole():
+    import tasks
+
+    task = tasks.get("cartpole", horizon=30)
+    params = ilqg.make_params(iterations=5)
+    r = jax.jit(lambda x, U: ilqg.solve(task, x, U, params))(task.x0, jnp.zeros((30, 1)))
+    from into_jax.rollout import rollout
+
+    cost0 = float(rollout(task, task.x0, jnp.zeros((30, 1))).smooth_cost)
+    assert float(r.cost) < cost0
+    assert bool(jnp.all(jnp.abs(r.U) <= 1.0 + 1e-6))
+    assert r.K.shape == (30, 1, 4) and r.k.shape == (30, 1) and r.Quu.shape == (30, 1, 1)
+    assert bool(jnp.all(r.Quu[:, 0, 0] > 0))
+    assert 1 <= int(r.iterations) <= 5
+
+
+def test_ilqg_guards_nan_warm_start_and_state():
+    import tasks
+
+    task = tasks.get("cartpole", horizon=10)
+    solve = jax.jit(lambda x, U: ilqg.solve(task, x, U, ilqg.make_params(iterations=2)))
+    U_bad = jnp.zeros((10, 1)).at[3].set(jnp.nan)
+    r = solve(task.x0, U_bad)
+    assert bool(jnp.all(jnp.isfinite(r.U)))
+    r = solve(task.x0.at[1].set(jnp.nan), jnp.zeros((10, 1)))
+    assert bool(jnp.all(jnp.isfinite(r.U)))
+    assert bool(r.nonfinite) and not bool(r.accepted)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(iterations=0), "iterations"),
+        (dict(mu_init=-1.0), "mu_init"),
+        (dict(mu_factor=1.0), "mu_factor"),
+        (dict(alphas=(1.0, 2.0)), "alphas"),
+    ],
+)
+def test_ilqg_params_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ilqg.make_params(**kwargs)
