@@ -140,7 +140,9 @@ def _safe_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
 
 
-def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams = ILQGParams()) -> ILQGResult:
+def solve(
+    task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = None
+) -> ILQGResult:
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
     Args:
@@ -153,6 +155,7 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams = ILQGPara
       An :class:`ILQGResult`. ``U`` is always finite: a step whose rollout is not
       finite is never accepted.
     """
+    params = ILQGParams() if params is None else params
     task.check_state(x0, "x0")
     T, nu, nx = U.shape[0], task.nu, task.nx
     if U.shape[1:] != (nu,):

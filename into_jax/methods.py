@@ -37,4 +37,5 @@ def hyperparameters(method: str, task: Task, **overrides: Any) -> dict[str, Any]
 
 def make_controller(method: str, task: Task, **overrides: Any) -> Controller:
     """Builds the controller ``method`` for ``task`` with its default hyperparameters."""
-    return METHODS[method](task, **hyperparameters(method, task, **overrides))
+    params = hyperparameters(method, task, **overrides)  # validates the name first
+    return METHODS[method](task, **params)

@@ -40,7 +40,7 @@ def test_jacfwd_matches_mjd_transitionFD_cartpole_euler_x64():
     with jax.enable_x64(True):
         task = cartpole.make(mj_model=m)
         jacobians = _jacobians_x64(task)
-    for (x, u), (A, B) in zip(POINTS, jacobians):
+    for (x, u), (A, B) in zip(POINTS, jacobians, strict=True):
         A_fd, B_fd = np.zeros((4, 4)), np.zeros((4, 1))
         mujoco.mjd_transitionFD(m, _c_data(m, x, u), 1e-7, True, A_fd, B_fd, None, None)
         np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-8)
@@ -59,7 +59,7 @@ def test_jacfwd_matches_central_differences_of_c_mj_step_rk4_x64():
         return np.concatenate([d.qpos, d.qvel])
 
     eps = 1e-6
-    for (x, u), (A, B) in zip(POINTS, jacobians):
+    for (x, u), (A, B) in zip(POINTS, jacobians, strict=True):
         x, u = np.asarray(x), np.asarray(u)
         A_fd = np.stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in np.eye(4)], 1)
         B_fd = np.stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in np.eye(1)], 1)
