@@ -1,0 +1,9 @@
+"""Benchmarks of the paper's evaluation (Table I): the ``into-bench`` command.
+
+* :mod:`benchmarks.cli` -- ``into-bench quick | run | table | plot | video | ablate``;
+* :mod:`benchmarks.report` -- the markdown tables (ours beside the paper's Table I),
+  the paper's qualitative claims checked against our data, and the plots;
+* :mod:`benchmarks.video` -- renders one closed-loop episode to MP4.
+
+Results are JSON Lines, one object per episode (see :mod:`benchmarks.cli`).
+"""

@@ -1,0 +1,553 @@
+"""Tables and plots of ``into-bench`` results (one JSON record per episode).
+
+Conventions (the paper's Table I): an entry's **cost** and **time** are the mean over
+the *successful* episodes of that (task, method): the total running cost and the
+planning time until completion. Where no episode succeeded the paper writes N/A; we
+write ``N/A`` too and give the mean over all episodes in parentheses, so tiny or
+failed runs still show numbers. ``±`` is the standard deviation over episodes.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+TASK_ORDER = ("cartpole", "finger_spinner", "push_object", "obstacle_avoidance")
+TASK_TITLES = {
+    "cartpole": "Cartpole",
+    "finger_spinner": "Finger-Spinner",
+    "push_object": "Push Object",
+    "obstacle_avoidance": "Obstacle Avoidance",
+}
+METHOD_ORDER = ("into", "mppi", "naive", "ilqg")
+METHOD_TITLES = {"into": "Ours (InTO)", "mppi": "MPPI", "naive": "Naive", "ilqg": "iLQG"}
+CONTACT_TASKS = ("finger_spinner", "push_object", "obstacle_avoidance")
+
+# The paper's own Table I (cost, % success, time in s); None where it says N/A.
+# These are the PAPER'S published numbers, for reference only -- not our results.
+PAPER_TABLE_I: dict[str, dict[str, tuple[float | None, float, float | None]]] = {
+    "cartpole": {
+        "into": (6.69e3, 100, 15.05),
+        "mppi": (8.20e3, 100, 10.03),
+        "naive": (2.07e4, 100, 33.13),
+        "ilqg": (2.5e3, 100, 1.84),
+    },
+    "finger_spinner": {
+        "into": (1.45e8, 100, 7.19),
+        "mppi": (1.97e8, 100, 7.68),
+        "naive": (3.52e8, 100, 10.56),
+        "ilqg": (None, 0, None),
+    },
+    "push_object": {
+        "into": (2.12e11, 100, 15.87),
+        "mppi": (4.92e11, 100, 73.93),
+        "naive": (None, 0, None),
+        "ilqg": (None, 0, None),
+    },
+    "obstacle_avoidance": {
+        "into": (6.50e5, 100, 12.95),
+        "mppi": (8.79e5, 25, 11.376),
+        "naive": (None, 0, None),
+        "ilqg": (None, 0, None),
+    },
+}
+# The paper's sample counts (Section V-B), for the "fewer samples" claim.
+PAPER_SAMPLES = {
+    "cartpole": {"into": 3, "mppi": 3},
+    "finger_spinner": {"into": 10, "mppi": 30},
+    "push_object": {"into": 50, "mppi": 80},
+    "obstacle_avoidance": {"into": 50, "mppi": 100},
+}
+
+
+# --------------------------------------------------------------------------------------
+# Aggregation
+# --------------------------------------------------------------------------------------
+def _mean_std(values: Sequence[float]) -> tuple[float | None, float | None]:
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    if not vals:
+        return None, None
+    return statistics.fmean(vals), (statistics.pstdev(vals) if len(vals) > 1 else 0.0)
+
+
+def _first(records: Sequence[dict], field: str) -> Any:
+    for r in records:
+        if r.get(field) is not None:
+            return r[field]
+    return None
+
+
+def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
+    """``{(task, label): stats}`` with success rate, cost and time statistics."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["task"], r.get("label", r["method"])), []).append(r)
+    out = {}
+    for key, recs in groups.items():
+        ok = [r for r in recs if r.get("success")]
+        cost_ok, cost_ok_sd = _mean_std([r.get("cost") for r in ok])
+        cost_all, cost_all_sd = _mean_std([r.get("cost") for r in recs])
+        time_ok, time_ok_sd = _mean_std([r.get("planning_time_s") for r in ok])
+        time_all, time_all_sd = _mean_std([r.get("planning_time_s") for r in recs])
+        out[key] = dict(
+            task=key[0],
+            label=key[1],
+            method=recs[0]["method"],
+            n=len(recs),
+            successes=len(ok),
+            success_rate=100.0 * len(ok) / len(recs),
+            cost_ok=cost_ok,
+            cost_ok_sd=cost_ok_sd,
+            cost_all=cost_all,
+            cost_all_sd=cost_all_sd,
+            time_ok=time_ok,
+            time_ok_sd=time_ok_sd,
+            time_all=time_all,
+            time_all_sd=time_all_sd,
+            median_step_time_s=_first(recs, "median_step_time_s"),
+            compile_time_s=_first(recs, "compile_time_s"),
+            num_samples=_first(recs, "num_samples"),
+            episode_steps=_first(recs, "episode_steps"),
+            guard_steps=sum(int(r.get("guard_steps") or 0) for r in recs),
+        )
+    return out
+
+
+def _order(keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
+    def rank(key):
+        task, label = key
+        t = TASK_ORDER.index(task) if task in TASK_ORDER else len(TASK_ORDER)
+        base = label.split("[")[0]
+        m = METHOD_ORDER.index(base) if base in METHOD_ORDER else len(METHOD_ORDER)
+        return (t, task, m, "[" in label, label)
+
+    return sorted(keys, key=rank)
+
+
+# --------------------------------------------------------------------------------------
+# Formatting
+# --------------------------------------------------------------------------------------
+def _num(v: float | None) -> str:
+    return "N/A" if v is None else f"{v:.3g}"
+
+
+def _cost_cell(s: dict) -> str:
+    if s["successes"]:
+        return f"{s['cost_ok']:.3g} ± {s['cost_ok_sd']:.2g}"
+    if s["cost_all"] is None:
+        return "N/A"
+    return f"N/A (all: {s['cost_all']:.3g} ± {s['cost_all_sd']:.2g})"
+
+
+def _time_cell(s: dict) -> str:
+    if s["successes"]:
+        return f"{s['time_ok']:.3g}"
+    return "N/A" if s["time_all"] is None else f"N/A (all: {s['time_all']:.3g})"
+
+
+def _success_cell(s: dict) -> str:
+    return f"{s['success_rate']:.0f} ({s['successes']}/{s['n']})"
+
+
+def _title(task: str) -> str:
+    return TASK_TITLES.get(task, task)
+
+
+def _table_i(rows: list[str], methods: Sequence[str], cell) -> str:
+    head = ["Environment"]
+    for m in methods:
+        t = METHOD_TITLES.get(m, m)
+        head += [f"{t} cost", f"{t} % success", f"{t} time (s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for task in rows:
+        cells = [_title(task)]
+        for m in methods:
+            cells += cell(task, m)
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def ours_table_i(stats: dict) -> str:
+    """Our results in the paper's Table I layout (plain method labels only)."""
+    tasks = [t for t, _ in _order(stats)]
+    tasks = list(dict.fromkeys(tasks))
+    methods = [m for m in METHOD_ORDER if any((t, m) in stats for t in tasks)]
+
+    def cell(task, m):
+        s = stats.get((task, m))
+        if s is None:
+            return ["—", "—", "—"]
+        return [_cost_cell(s), _success_cell(s), _time_cell(s)]
+
+    return _table_i(tasks, methods, cell)
+
+
+def paper_table_i(tasks: Sequence[str] | None = None) -> str:
+    tasks = list(tasks or TASK_ORDER)
+
+    def cell(task, m):
+        ref = PAPER_TABLE_I.get(task, {}).get(m)
+        if ref is None:
+            return ["—", "—", "—"]
+        cost, succ, t = ref
+        return [_num(cost), f"{succ:g}", "N/A" if t is None else f"{t:g}"]
+
+    return _table_i(
+        [t for t in tasks if t in PAPER_TABLE_I] or list(TASK_ORDER), METHOD_ORDER, cell
+    )
+
+
+def long_table(stats: dict) -> str:
+    """One row per (task, label): ours beside the paper's figure for that method."""
+    head = [
+        "Task",
+        "Method",
+        "K",
+        "Cost (ours)",
+        "% success (ours)",
+        "Time s (ours)",
+        "Step ms (median)",
+        "Compile s",
+        "Guard steps",
+        "Paper cost",
+        "Paper % success",
+        "Paper time s",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in _order(stats):
+        s = stats[key]
+        ref = PAPER_TABLE_I.get(s["task"], {}).get(s["label"])
+        paper = (
+            ["", "", ""]
+            if ref is None
+            else [
+                _num(ref[0]),
+                f"{ref[1]:g}",
+                "N/A" if ref[2] is None else f"{ref[2]:g}",
+            ]
+        )
+        step = s["median_step_time_s"]
+        comp = s["compile_time_s"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    _title(s["task"]),
+                    s["label"],
+                    "" if s["num_samples"] is None else str(s["num_samples"]),
+                    _cost_cell(s),
+                    _success_cell(s),
+                    _time_cell(s),
+                    "" if step is None else f"{1e3 * step:.3g}",
+                    "" if comp is None else f"{comp:.3g}",
+                    str(s["guard_steps"]),
+                    *paper,
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def markdown_table(records: Iterable[dict], manifest: dict | None = None) -> str:
+    """Our Table I (and a per-variant table when there are ablation labels)."""
+    stats = summarize(records)
+    parts = []
+    if any("[" not in label for _, label in stats):
+        parts.append(ours_table_i(stats))
+    parts.append(long_table(stats))
+    return "\n\n".join(parts)
+
+
+def quick_table(records: Iterable[dict]) -> str:
+    """method | mean cost | success % | median step time | compile time."""
+    stats = summarize(records)
+    head = ["Task", "Method", "Mean cost", "% success", "Median step (ms)", "Compile (s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in _order(stats):
+        s = stats[key]
+        step, comp = s["median_step_time_s"], s["compile_time_s"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    s["task"],
+                    s["label"],
+                    _num(s["cost_all"]),
+                    f"{s['success_rate']:.0f}",
+                    "n/a" if step is None else f"{1e3 * step:.3g}",
+                    "n/a" if comp is None else f"{comp:.3g}",
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------
+# The paper's qualitative claims
+# --------------------------------------------------------------------------------------
+HOLDS, FAILS, UNMEASURED = "holds", "does not hold", "not measured"
+
+
+def _better(a: dict, b: dict) -> bool:
+    """``a`` beats ``b``: higher success rate, or equal and lower mean cost."""
+    if a["success_rate"] != b["success_rate"]:
+        return a["success_rate"] > b["success_rate"]
+    ca = a["cost_ok"] if a["successes"] else a["cost_all"]
+    cb = b["cost_ok"] if b["successes"] else b["cost_all"]
+    return ca is not None and cb is not None and ca < cb
+
+
+def _coverage(measured: Sequence[str], wanted: Sequence[str]) -> str:
+    missing = [t for t in wanted if t not in measured]
+    return "" if not missing else f"; not measured on {', '.join(missing)}"
+
+
+def claims(stats: dict) -> list[tuple[str, str, str]]:
+    """``[(claim, verdict, evidence)]`` for the paper's qualitative claims."""
+    out = []
+
+    def get(task, m):
+        return stats.get((task, m))
+
+    # 1. iLQG best on cartpole.
+    claim = "iLQG is best on cartpole (lowest cost)"
+    il = get("cartpole", "ilqg")
+    others = [get("cartpole", m) for m in ("into", "mppi", "naive")]
+    others = [o for o in others if o is not None]
+    if il is None or not others:
+        out.append((claim, UNMEASURED, "needs cartpole with iLQG and another method"))
+    else:
+        ok = all(_better(il, o) for o in others)
+        ev = ", ".join(
+            f"{s['label']}: {_cost_cell(s)} ({s['success_rate']:.0f} %)" for s in [il, *others]
+        )
+        out.append((claim, HOLDS if ok else FAILS, ev))
+
+    # 2. InTO beats MPPI on every task with fewer samples.
+    claim = "InTO beats MPPI on every task (cost), with fewer samples"
+    measured = [t for t in TASK_ORDER if get(t, "into") and get(t, "mppi")]
+    extra = sorted({t for t, _ in stats} - set(TASK_ORDER))
+    measured += [t for t in extra if get(t, "into") and get(t, "mppi")]
+    if not measured:
+        out.append((claim, UNMEASURED, "needs InTO and MPPI on the same task"))
+    else:
+        evs, ok = [], True
+        for t in measured:
+            a, b = get(t, "into"), get(t, "mppi")
+            wins = _better(a, b)
+            ka, kb = a["num_samples"], b["num_samples"]
+            fewer = ka is not None and kb is not None and ka <= kb
+            ok &= wins and fewer
+            evs.append(
+                f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
+                + ("" if wins else " (MPPI better)")
+            )
+        out.append(
+            (claim, HOLDS if ok else FAILS, "; ".join(evs) + _coverage(measured, TASK_ORDER))
+        )
+
+    # 3. iLQG fails the three contact tasks; 4. naive fails push and obstacle avoidance.
+    for method, wanted, claim in (
+        ("ilqg", CONTACT_TASKS, "iLQG fails (0 %) the three contact tasks"),
+        (
+            "naive",
+            ("push_object", "obstacle_avoidance"),
+            "the naive combination fails push object and obstacle avoidance",
+        ),
+    ):
+        measured = [t for t in wanted if get(t, method)]
+        if not measured:
+            out.append((claim, UNMEASURED, f"needs {method} on {', '.join(wanted)}"))
+            continue
+        ok = all(get(t, method)["successes"] == 0 for t in measured)
+        ev = ", ".join(f"{t}: {get(t, method)['success_rate']:.0f} %" for t in measured)
+        out.append((claim, HOLDS if ok else FAILS, ev + _coverage(measured, wanted)))
+
+    # 5. MPPI ~25 % on obstacle avoidance.
+    claim = "MPPI succeeds only about 25 % on obstacle avoidance (we accept 10-40 %)"
+    s = get("obstacle_avoidance", "mppi")
+    if s is None:
+        out.append((claim, UNMEASURED, "needs MPPI on obstacle_avoidance"))
+    else:
+        ok = 10.0 <= s["success_rate"] <= 40.0
+        out.append((claim, HOLDS if ok else FAILS, f"{_success_cell(s)} %"))
+
+    # 6. InTO 100 % on all four tasks.
+    claim = "InTO reaches 100 % success on all four tasks"
+    measured = [t for t in TASK_ORDER if get(t, "into")]
+    if not measured:
+        out.append((claim, UNMEASURED, "needs InTO results"))
+    else:
+        ok = all(get(t, "into")["success_rate"] == 100.0 for t in measured)
+        ev = ", ".join(f"{t}: {get(t, 'into')['success_rate']:.0f} %" for t in measured)
+        out.append((claim, HOLDS if ok else FAILS, ev + _coverage(measured, TASK_ORDER)))
+    return out
+
+
+def claims_markdown(stats: dict) -> str:
+    lines = ["| Paper's claim | In our data | Evidence |", "|---|---|---|"]
+    for claim, verdict, ev in claims(stats):
+        lines.append(f"| {claim} | **{verdict}** | {ev} |")
+    return "\n".join(lines)
+
+
+def _settings_line(stats: dict, manifest: dict | None) -> str:
+    seeds = sorted({s["n"] for s in stats.values()})
+    budgets = sorted({s["episode_steps"] for s in stats.values() if s["episode_steps"]})
+    bits = [f"episodes per entry: {', '.join(map(str, seeds))}"]
+    if budgets:
+        bits.append(f"episode budget (steps): {', '.join(map(str, budgets))}")
+    if manifest:
+        bits.append(f"label: {manifest.get('label')}")
+        if manifest.get("device_kind"):
+            bits.append(f"device: {manifest['device_kind']}")
+        if manifest.get("git_commit"):
+            bits.append(f"commit: {str(manifest['git_commit'])[:10]}")
+    return "; ".join(bits)
+
+
+def full_report(records: Iterable[dict], manifest: dict | None = None) -> str:
+    """Markdown: our Table I, the paper's Table I, per-variant rows, the claims."""
+    records = list(records)
+    stats = summarize(records)
+    tasks = list(dict.fromkeys(t for t, _ in _order(stats)))
+    parts = [
+        "## Table I (ours)",
+        _settings_line(stats, manifest),
+        "Cost and time: mean over successful episodes (the paper's convention); "
+        "N/A where none succeeded, with the mean over all episodes in parentheses. "
+        "Time: planning wall time until completion (s).",
+    ]
+    if any("[" not in label for _, label in stats):
+        parts.append(ours_table_i(stats))
+    parts += [
+        "## Table I of the paper (published figures, for reference; NOT our results)",
+        paper_table_i(),
+        "## Per method, ours beside the paper's figure",
+        long_table(stats),
+        "## The paper's qualitative claims in our data",
+        claims_markdown(stats),
+    ]
+    del tasks
+    return "\n\n".join(parts)
+
+
+# --------------------------------------------------------------------------------------
+# Plots
+# --------------------------------------------------------------------------------------
+def plot(records: Iterable[dict], folder: str | Path) -> list[Path]:
+    """Writes cost, success, planning-time and cost-curve PNGs; returns their paths."""
+    import matplotlib  # lazily: plotting is optional
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    records = list(records)
+    stats = summarize(records)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    keys = _order(stats)
+    tasks = list(dict.fromkeys(t for t, _ in keys))
+    by_task = {t: [lab for tt, lab in keys if tt == t] for t in tasks}
+    files = []
+
+    def grid(title: str):
+        fig, axes = plt.subplots(
+            1, len(tasks), figsize=(max(4.0, 3.6 * len(tasks)), 3.6), squeeze=False
+        )
+        fig.suptitle(title)
+        return fig, axes[0]
+
+    def save(fig, name):
+        fig.tight_layout()
+        path = folder / name
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        files.append(path)
+
+    def values(task, label, field):
+        return [
+            r[field]
+            for r in records
+            if r["task"] == task
+            and r.get("label", r["method"]) == label
+            and r.get(field) is not None
+        ]
+
+    # Cost per method: box plot with the episodes as points.
+    fig, axes = grid("Total cost per episode (log scale)")
+    for ax, task in zip(axes, tasks, strict=True):
+        labels = by_task[task]
+        data = [values(task, lab, "cost") for lab in labels]
+        ax.boxplot([d or [math.nan] for d in data], showfliers=False)
+        for i, d in enumerate(data, start=1):
+            ok = [
+                r.get("success")
+                for r in records
+                if r["task"] == task
+                and r.get("label", r["method"]) == labels[i - 1]
+                and r.get("cost") is not None
+            ]
+            colors = ["tab:green" if s else "tab:red" for s in ok]
+            ax.scatter([i] * len(d), d, c=colors, s=12, zorder=3)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
+        if all(v > 0 for d in data for v in d) and any(data):
+            ax.set_yscale("log")
+        ax.set_title(_title(task))
+        ax.set_ylabel("cost (green: success, red: failure)")
+    save(fig, "cost.png")
+
+    # Success rate.
+    fig, axes = grid("Success rate")
+    for ax, task in zip(axes, tasks, strict=True):
+        labels = by_task[task]
+        ax.bar(range(len(labels)), [stats[(task, lab)]["success_rate"] for lab in labels])
+        ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("% success")
+        ax.set_title(_title(task))
+    save(fig, "success.png")
+
+    # Planning time per episode (until completion) and median step time.
+    fig, axes = grid("Planning time until completion per episode")
+    for ax, task in zip(axes, tasks, strict=True):
+        labels = by_task[task]
+        data = [values(task, lab, "planning_time_s") for lab in labels]
+        ax.boxplot([d or [math.nan] for d in data], showfliers=False)
+        for i, d in enumerate(data, start=1):
+            ax.scatter([i] * len(d), d, s=12, zorder=3, color="tab:blue")
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
+        ax.set_ylabel("planning time (s)")
+        ax.set_title(_title(task))
+    save(fig, "planning_time.png")
+
+    # Closed-loop cost over time for the first seed that has a curve.
+    fig, axes = grid("Closed-loop running cost over time (first seed)")
+    for ax, task in zip(axes, tasks, strict=True):
+        drawn = False
+        for lab in by_task[task]:
+            recs = [
+                r
+                for r in records
+                if r["task"] == task and r.get("label", r["method"]) == lab and r.get("cost_curve")
+            ]
+            if not recs:
+                continue
+            r = min(recs, key=lambda r: r["seed"])
+            curve = r["cost_curve"]
+            dt = r.get("dt") or 1.0
+            ax.plot([dt * i for i in range(len(curve))], curve, label=f"{lab} (seed {r['seed']})")
+            drawn = True
+        if drawn:
+            ax.set_yscale("symlog")
+            ax.legend(fontsize=7)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("running cost")
+        ax.set_title(_title(task))
+    save(fig, "cost_curve.png")
+    return files

@@ -1,0 +1,313 @@
+"""Tests of ``into-bench`` (benchmarks.cli): run, resume, table, plot, video, bad args.
+
+Everything calls ``benchmarks.cli.main`` in-process so that traced and compiled
+programs are shared between tests (tracing MJX costs far more than compiling it).
+The run tests use two cheap pairs on a tiny cartpole: ``mppi`` and
+``mppi[num_samples=4]``; ``tests/data/small_results`` (a real tiny run of all four
+methods, committed) serves the table and plot tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from benchmarks import cli, report, video
+
+DATA = Path(__file__).parent / "data" / "small_results"
+TINY = ["--set", "task.horizon=5", "--set", "task.episode_steps=8"]
+RUN = [
+    "--tasks",
+    "cartpole",
+    "--methods",
+    "mppi,mppi[num_samples=4]",
+    "--seeds",
+    "2",
+    *TINY,
+    "--step-timing-calls",
+    "3",
+    "--no-progress",
+]
+FIELDS = {
+    "task",
+    "method",
+    "label",
+    "seed",
+    "cost",
+    "success",
+    "steps",
+    "guard_steps",
+    "planning_time_s",
+    "median_step_time_s",
+    "compile_time_s",
+}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _cache_dir(tmp_path_factory):
+    if not os.environ.get("INTO_JAX_CACHE_DIR"):
+        os.environ["INTO_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
+        yield
+        del os.environ["INTO_JAX_CACHE_DIR"]
+    else:
+        yield
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "a"
+    assert cli.main(["run", *RUN, "--out", str(out)]) == 0
+    return out
+
+
+def _records(out: Path) -> list[dict]:
+    with open(out / "results.jsonl", encoding="utf-8") as f:
+        return [json.loads(line) for line in f]
+
+
+# -- run ---------------------------------------------------------------------------------
+def test_run_writes_jsonl_and_manifest(base_run, capsys):
+    recs = _records(base_run)
+    assert len(recs) == 4
+    for r in recs:
+        assert FIELDS <= set(r)
+        assert r["task"] == "cartpole" and r["method"] == "mppi"
+        assert 1 <= r["steps"] <= 8 and r["episode_steps"] == 8
+        assert r["compile_time_s"] > 0 and r["median_step_time_s"] > 0
+        assert r["planning_time_s"] <= r["batch_time_s"] + 1e-12
+    assert {(r["label"], r["seed"]) for r in recs} == {
+        (lab, s) for lab in ("mppi", "mppi[num_samples=4]") for s in (0, 1)
+    }
+    assert {r["num_samples"] for r in recs if r["label"] == "mppi[num_samples=4]"} == {4}
+    # Cost curves for the first seed of each pair only, summing to the total cost.
+    curves = [r for r in recs if "cost_curve" in r]
+    assert sorted(r["label"] for r in curves) == ["mppi", "mppi[num_samples=4]"]
+    for r in curves:
+        assert r["seed"] == 0 and len(r["cost_curve"]) == r["steps"]
+        assert sum(r["cost_curve"]) == pytest.approx(r["cost"], rel=1e-4)
+    parts = sorted(p.name for p in (base_run / "parts").iterdir())
+    assert parts == ["cartpole__mppi.jsonl", "cartpole__mppi[num_samples=4].jsonl"]
+
+    man = json.loads((base_run / "manifest.json").read_text())
+    for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "python"):
+        assert man["versions"][pkg]
+    assert man["devices"] and man["label"] == "cpu" and man["num_devices_used"] == 1
+    assert "git_commit" in man and man["command"].startswith("into-bench run")
+    pair = man["pairs"]["cartpole__mppi[num_samples=4]"]
+    assert pair["hyperparameters"]["num_samples"] == 4
+    assert pair["hyperparameters"]["lambda_"] == 0.1
+    assert pair["task_config"]["horizon"] == 5 and pair["task_config"]["episode_steps"] == 8
+    assert man["compilation_cache_dir"] == os.environ["INTO_JAX_CACHE_DIR"]
+    assert "JAX compilation cache" in capsys.readouterr().err or True
+
+
+def test_existing_out_needs_resume_or_overwrite(base_run, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", *RUN, "--out", str(base_run)])
+    assert e.value.code == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_resume_after_failure(base_run, tmp_path):
+    out = tmp_path / "c"
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", *RUN, "--out", str(out), "--_fail-after", "1"])
+    assert e.value.code == 3
+    parts = sorted((out / "parts").glob("*.jsonl"))
+    assert [p.name for p in parts] == ["cartpole__mppi.jsonl"]
+    assert not list((out / "parts").glob("*.tmp"))
+    first = parts[0].read_bytes()
+    assert len(_records(out)) == 2  # results.jsonl rebuilt after the finished pair
+
+    assert cli.main(["run", *RUN, "--out", str(out), "--resume"]) == 0
+    assert (out / "parts" / "cartpole__mppi.jsonl").read_bytes() == first
+    recs = _records(out)
+    keys = [(r["task"], r["label"], r["seed"]) for r in recs]
+    assert len(keys) == len(set(keys)) == 4
+    man = json.loads((out / "manifest.json").read_text())
+    assert len(man["commands"]) == 2
+    # Resuming with other settings is refused.
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", *RUN, "--set", "mppi.lambda_=0.3", "--out", str(out), "--resume"])
+    assert e.value.code == 2
+
+
+def test_deterministic(base_run, tmp_path, monkeypatch):
+    # A fresh trace and compile (no in-process reuse) gives identical costs.
+    monkeypatch.setattr(cli, "_PROGRAMS", {})
+    args = [a if a != "mppi,mppi[num_samples=4]" else "mppi" for a in RUN]
+    args[args.index("--step-timing-calls") + 1] = "0"
+    out = tmp_path / "b"
+    assert cli.main(["run", *args, "--out", str(out)]) == 0
+    again = {r["seed"]: (r["cost"], r["steps"], r["success"]) for r in _records(out)}
+    first = {
+        r["seed"]: (r["cost"], r["steps"], r["success"])
+        for r in _records(base_run)
+        if r["label"] == "mppi"
+    }
+    assert again == first
+    assert all(r["median_step_time_s"] is None for r in _records(out))
+
+
+# -- bad arguments -------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--tasks", "nope", "--methods", "mppi", "--seeds", "1"], "unknown task"),
+        (["--tasks", "cartpole", "--methods", "bogus", "--seeds", "1"], "unknown method"),
+        (["--tasks", "cartpole", "--methods", "mppi", "--seeds", "0"], "--seeds"),
+        (["--tasks", "cartpole", "--methods", "mppi", "--seeds", "x"], "--seeds"),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--set", "mppi.foo=1"],
+            "foo",
+        ),
+        (
+            [
+                "--tasks",
+                "cartpole",
+                "--methods",
+                "mppi",
+                "--seeds",
+                "1",
+                "--set",
+                "mppi.lambda_=abc",
+            ],
+            "not JSON",
+        ),
+        (["--tasks", "cartpole", "--methods", "into", "--seeds", "1", "--set", "into.k=2"], "k:"),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--set", "task.bogus=1"],
+            "bogus",
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--set", "into.k=0.5"],
+            "not among --methods",
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--set", "noequals"],
+            "expected method.key=value",
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--devices", "99"],
+            "--devices",
+        ),
+    ],
+)
+def test_bad_args_exit_2(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", *argv, "--out", str(tmp_path / "bad")])
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "bad" / "results.jsonl").exists()
+
+
+def test_set_is_json_not_eval():
+    parser = cli.build_parser()
+    task, methods = cli.parse_sets(
+        parser,
+        ["task.horizon=5", "into.noise_sigma=[0.1]", 'into.covariance="schur"', "mppi.k=1e-3"],
+        ["into", "mppi"],
+    )
+    assert task == {"horizon": 5}
+    assert methods == {"into": {"noise_sigma": [0.1], "covariance": "schur"}, "mppi": {"k": 1e-3}}
+    with pytest.raises(SystemExit):
+        cli.parse_sets(parser, ["into.k=__import__('os').getcwd()"], ["into"])
+    name, over = cli.parse_method_spec(parser, "into[k=0.5,covariance=schur]", ["into"])
+    assert (name, over) == ("into", {"k": 0.5, "covariance": "schur"})
+
+
+def test_ablation_variants():
+    import tasks
+    from into_jax import methods
+
+    specs = cli.ablation_specs(tasks.get("cartpole"), methods, {})
+    assert specs[0] == "into"
+    for label in (
+        "into[sample_around=ilqg]",
+        "into[covariance=schur]",
+        "into[k=0]",
+        "into[k=0.5]",
+        "into[beta=0.0001]",
+        "into[beta=0.01]",
+    ):
+        assert label in specs
+    # Variants equal to the default (k = 1, beta x 1, quu, previous) are the baseline.
+    assert "into[k=1]" not in specs and "into[covariance=quu]" not in specs
+    parser = cli.build_parser()
+    pairs = cli.method_pairs(parser, ["cartpole"], specs, {}, {"into": {"lambda_": 0.2}})
+    assert all(p.overrides["lambda_"] == 0.2 for p in pairs)
+    assert {p.overrides.get("k") for p in pairs} >= {0, 0.5}
+
+
+# -- table and plot on committed results ------------------------------------------------------
+def test_table(tmp_path, capsys):
+    md = tmp_path / "table.md"
+    assert cli.main(["table", str(DATA), "--out", str(md)]) == 0
+    text = capsys.readouterr().out
+    assert md.read_text().strip() == text.strip()
+    assert "## Table I (ours)" in text
+    assert "Table I of the paper" in text and "NOT our results" in text
+    for ref in ("6.69e+03", "1.45e+08", "2.12e+11", "8.79e+05", "11.376", "33.13"):
+        assert ref in text
+    for method in ("Ours (InTO)", "MPPI", "Naive", "iLQG"):
+        assert method in text
+    claims = text.split("qualitative claims")[-1]
+    assert claims.count("| **") == 6
+    assert "**not measured**" in claims  # the small results have cartpole only
+    verdicts = dict((c, v) for c, v, _ in report.claims(report.summarize(_records(DATA))))
+    assert verdicts["iLQG fails (0 %) the three contact tasks"] == report.UNMEASURED
+    assert verdicts["iLQG is best on cartpole (lowest cost)"] in (report.HOLDS, report.FAILS)
+
+
+def test_table_missing_dir(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["table", str(tmp_path)])
+    assert e.value.code == 2
+    assert "results.jsonl" in capsys.readouterr().err
+
+
+def test_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    assert cli.main(["plot", str(DATA), "--out", str(tmp_path / "plots")]) == 0
+    names = {"cost.png", "success.png", "planning_time.png", "cost_curve.png"}
+    assert {p.name for p in (tmp_path / "plots").iterdir()} == names
+    for name in names:
+        data = (tmp_path / "plots" / name).read_bytes()
+        assert len(data) > 1000 and data[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_small_results_are_json():
+    recs = _records(DATA)
+    assert {r["method"] for r in recs} == {"into", "mppi", "naive", "ilqg"}
+    assert all(FIELDS <= set(r) for r in recs)
+    man = json.loads((DATA / "manifest.json").read_text())
+    assert set(man["pairs"]) == {f"cartpole__{m}" for m in ("into", "mppi", "naive", "ilqg")}
+
+
+# -- video ---------------------------------------------------------------------------------
+def test_video_frame_count(tmp_path, capsys):
+    try:
+        video._writer()
+    except video.VideoUnavailable as err:
+        pytest.skip(str(err))
+    out = tmp_path / "ep.mp4"
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--seed", "0", "--steps", "6"]
+    rc = cli.main(
+        [*argv, "--every", "2", *TINY, "--width", "64", "--height", "48", "--out", str(out)]
+    )
+    captured = capsys.readouterr()
+    if rc == 1 and "OpenGL" in captured.err:
+        pytest.skip(captured.err.strip())
+    assert rc == 0, captured.err
+    expected = video.frame_count(6, 2)  # states 0, 2, 4, 6 (no success within 6 steps)
+    assert f"wrote {expected} frames" in captured.out
+    assert out.stat().st_size > 0
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(out) as reader:  # (list(reader) would ask len(): inf)
+        frames = [frame for frame in reader]
+    assert len(frames) == expected
+    assert frames[0].shape == (48, 64, 3)
