@@ -1,6 +1,9 @@
 """Finger-spinner (the paper's Section V-B).
 
-A 2-link finger turns a passive spinner (model: ``finger_spinner.xml``). State
+A 2-link finger turns a passive spinner (model: ``finger_spinner.xml``; it documents
+two departures from the authors' model: the spinner sits 0.4 m beside the finger base,
+because at (-0.2, -0.4) the finger cannot reach it from the start angle, and friction
+cones are pyramidal, because jacfwd through MJX's elliptic cones is NaN). State
 ``x = (q_proximal, q_distal, q_spinner, and their velocities)`` in R^6; the start is
 ``(0.57, 0, -4.5, 0, 0, 0)`` (the authors'), the goal spinner angle 0 (the goal state
 is 0; the cost ignores the finger).

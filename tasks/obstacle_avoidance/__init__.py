@@ -97,9 +97,7 @@ def contact_cost(x, features):
 
 
 def success(x):
-    pose = (
-        (jnp.abs(x[0] - GOAL_Q1) < 0.2) & (jnp.abs(x[1]) < 0.3) & (jnp.abs(x[2]) < 0.3)
-    )
+    pose = (jnp.abs(x[0] - GOAL_Q1) < 0.2) & (jnp.abs(x[1]) < 0.3) & (jnp.abs(x[2]) < 0.3)
     return pose & jnp.all(jnp.abs(x[3:6]) < 1.0)
 
 
