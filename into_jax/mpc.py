@@ -31,7 +31,10 @@ class EpisodeResult(NamedTuple):
       U: applied controls ``[N, nu]`` (zero after completion).
       costs: running cost per step ``[N]`` (zero after completion).
       total_cost: sum of ``costs`` (cost until completion).
-      success: the criterion held for ``success_hold_steps`` within the budget.
+      success: the criterion held for ``success_hold_steps`` within the budget and
+        ``task.failure`` never fired.
+      failed: ``task.failure`` fired at some step (the episode then runs on to the
+        budget, counting cost, but cannot succeed).
       steps: control steps run (until completion, or ``N``).
       guard_steps: steps where a NaN guard fired (derivatives, samples or plant).
       plant_nonfinite: the plant state became non-finite and the episode stopped.
@@ -42,6 +45,7 @@ class EpisodeResult(NamedTuple):
     costs: jax.Array
     total_cost: jax.Array
     success: jax.Array
+    failed: jax.Array
     steps: jax.Array
     guard_steps: jax.Array
     plant_nonfinite: jax.Array
@@ -100,6 +104,7 @@ def run_episode(
         key=key,
         hold=jnp.zeros((), jnp.int32),
         done=jnp.zeros((), bool),
+        failed=jnp.zeros((), bool),
         broken=jnp.zeros((), bool),
         total=jnp.zeros((), dtype),
         guards=jnp.zeros((), jnp.int32),
@@ -114,7 +119,8 @@ def run_episode(
     def body(c):
         key, sub = jax.random.split(c["key"])
         u, ctrl, info = controller.step(c["ctrl"], c["x"], sub)
-        x_next = task.step(c["x"], u)
+        x_next, features = task.step_with_data(c["x"], u)
+        failed = c["failed"] | task.failure(x_next, features)
         broken = ~jnp.all(jnp.isfinite(x_next))
         x_next = jnp.where(broken, c["x"], x_next)
         cost = task.running_cost(c["x"], u).astype(dtype)
@@ -126,7 +132,8 @@ def run_episode(
             ctrl=ctrl,
             key=key,
             hold=hold,
-            done=hold >= task.success_hold_steps,
+            failed=failed,
+            done=(hold >= task.success_hold_steps) & ~failed,
             broken=broken,
             total=c["total"] + cost,
             guards=c["guards"] + (guard_fired(info) | broken).astype(jnp.int32),
@@ -140,7 +147,8 @@ def run_episode(
     idx = jnp.arange(N + 1)
     X = jnp.where((idx <= c["t"])[:, None], c["X"], c["x"])
     return EpisodeResult(
-        X, c["U"], c["costs"], c["total"], c["done"], c["t"], c["guards"], c["broken"]
+        X, c["U"], c["costs"], c["total"], c["done"], c["failed"], c["t"], c["guards"],
+        c["broken"],
     )
 
 

@@ -38,6 +38,7 @@ TerminalCost = Callable[[jax.Array], jax.Array]
 ContactFeatures = Callable[[mjx.Data], jax.Array]
 ContactCost = Callable[[jax.Array, jax.Array], jax.Array]
 SuccessFn = Callable[[jax.Array], jax.Array]
+FailureFn = Callable[[jax.Array, jax.Array], jax.Array]
 
 # Geom types that MJX's jax backend collides with every other primitive it supports.
 _COLLIDABLE_TYPES = {
@@ -57,6 +58,11 @@ def _no_contact_features(data: mjx.Data) -> jax.Array:
 def _no_contact_cost(x: jax.Array, features: jax.Array) -> jax.Array:
     del features
     return jnp.zeros((), x.dtype)
+
+
+def _never_fails(x: jax.Array, features: jax.Array) -> jax.Array:
+    del x, features
+    return jnp.zeros((), bool)
 
 
 def load_mjcf(mjcf: str | os.PathLike) -> mujoco.MjModel:
@@ -126,6 +132,8 @@ class Task:
       x0: nominal initial state ``[nx]``.
       goal: goal state ``[nx]`` (informative; costs define the task).
       success_hold_steps: ``success`` must hold this many consecutive steps.
+      failure: ``failure(x, features) -> bool``; once true in an episode, the episode
+        cannot succeed (e.g. touching an obstacle). Default: never.
       defaults: per-method hyperparameters, ``{"into": {...}, "mppi": {...}, ...}``.
     """
 
@@ -143,6 +151,7 @@ class Task:
         success_hold_steps: int = 1,
         contact_features: ContactFeatures | None = None,
         contact_cost: ContactCost | None = None,
+        failure: FailureFn | None = None,
         n_substeps: int = 1,
         init_noise: Any = 0.0,
         goal: Any = None,
@@ -191,6 +200,7 @@ class Task:
         self.success = success
         self.contact_features = contact_features or _no_contact_features
         self.contact_cost = contact_cost or _no_contact_cost
+        self.failure = failure or _never_fails
         self.defaults = (
             {m: dict(defaults.get(m, {})) for m in METHODS}
             if defaults
@@ -222,6 +232,9 @@ class Task:
         out = jax.eval_shape(self.success, x)
         if out.shape != ():
             raise ValueError(f"success: must return a scalar bool, returned shape {out.shape}")
+        out = jax.eval_shape(self.failure, x, jax.ShapeDtypeStruct(feats.shape, feats.dtype))
+        if out.shape != ():
+            raise ValueError(f"failure: must return a scalar bool, returned shape {out.shape}")
 
     # Dynamics -----------------------------------------------------------------
     def step_with_data(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -23,12 +23,9 @@ sphere from MJX's contact arrays, and "touches" meaning ``d < CONTACT_TOL = 1e-3
 follow: a constant makes any touching sample lose to any clean one of similar cost.)
 
 Success (ours): ``|q1 - 9.72| < 0.2``, ``|q2|, |q3| < 0.3`` rad and every joint speed
-below 1 rad/s, held for 50 steps (0.5 s), within 1250 steps (12.5 s). The paper also
-requires no obstacle contact during the episode; ``success(x)`` sees only the state,
-so it checks the pose only. The contact history must be checked by the caller: the
-executed trajectory's states can be re-stepped through ``task.step_with_data`` and
-:func:`in_contact` applied to the features (or the driver extended to accumulate
-``contact_cost`` of the plant steps); an episode with any contact is a failure.
+below 1 rad/s, held for 50 steps (0.5 s), within 1250 steps (12.5 s), and no obstacle
+contact in the whole episode: ``failure(x, f) = in_contact(f)`` is checked by the
+driver on every executed step, and an episode with any contact cannot succeed.
 
 Per-seed perturbation of ``x0``: N(0, 0.05^2) on the joint angles, none on velocities.
 
@@ -96,6 +93,11 @@ def contact_cost(x, features):
     return jnp.where(in_contact(features), CONTACT_PENALTY, 0.0).astype(x.dtype)
 
 
+def failure(x, features):
+    del x
+    return in_contact(features)
+
+
 def success(x):
     pose = (jnp.abs(x[0] - GOAL_Q1) < 0.2) & (jnp.abs(x[1]) < 0.3) & (jnp.abs(x[2]) < 0.3)
     return pose & jnp.all(jnp.abs(x[3:6]) < 1.0)
@@ -121,6 +123,7 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
         terminal_cost=terminal_cost,
         contact_features=contact_features,
         contact_cost=contact_cost,
+        failure=failure,
         success=success,
         x0=X0,
         goal=GOAL,
