@@ -22,6 +22,7 @@ Build tasks from any MJCF with :func:`make_task`; the paper's four live in the
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -160,6 +161,14 @@ class Task:
         if not isinstance(mj_model, mujoco.MjModel):
             raise TypeError(f"mj_model: expected mujoco.MjModel, got {type(mj_model).__name__}")
         check_collision_geometry(mj_model)
+        if mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and mj_model.nu:
+            # Measured here (mujoco-mjx 3.17): jacfwd through an elliptic-cone step is
+            # NaN in every entry, even out of contact; iLQG would see zeroed derivatives.
+            warnings.warn(
+                "mjcf: elliptic friction cones give NaN jacfwd derivatives in MJX; iLQG's "
+                'guard will zero them. Use <option cone="pyramidal"/>.',
+                stacklevel=2,
+            )
         for arg, value in (
             ("horizon", horizon),
             ("episode_steps", episode_steps),

@@ -86,31 +86,36 @@ def test_box_qp_matches_bruteforce_and_unconstrained_newton():
     assert bool(free[1]) and not bool(free[0])  # x0 hits its upper bound
 
 
-def test_ilqg_respects_control_limits_and_improves_cartpole():
+@pytest.fixture(scope="module")
+def cartpole_solve():
     import tasks
 
     task = tasks.get("cartpole", horizon=30)
     params = ilqg.make_params(iterations=5)
-    r = jax.jit(lambda x, U: ilqg.solve(task, x, U, params))(task.x0, jnp.zeros((30, 1)))
+    return task, jax.jit(lambda x, U: ilqg.solve(task, x, U, params))
+
+
+def test_ilqg_respects_control_limits_and_improves_cartpole(cartpole_solve):
     from into_jax.rollout import rollout
 
+    task, solve = cartpole_solve
+    r = solve(task.x0, jnp.zeros((30, 1)))
     cost0 = float(rollout(task, task.x0, jnp.zeros((30, 1))).smooth_cost)
     assert float(r.cost) < cost0
     assert bool(jnp.all(jnp.abs(r.U) <= 1.0 + 1e-6))
+    assert bool(jnp.any(jnp.abs(r.U) > 0.999))  # the swing-up saturates: limits are active
     assert r.K.shape == (30, 1, 4) and r.k.shape == (30, 1) and r.Quu.shape == (30, 1, 1)
     assert bool(jnp.all(r.Quu[:, 0, 0] > 0))
     assert 1 <= int(r.iterations) <= 5
+    assert bool(r.backward_pass_ok)
 
 
-def test_ilqg_guards_nan_warm_start_and_state():
-    import tasks
-
-    task = tasks.get("cartpole", horizon=10)
-    solve = jax.jit(lambda x, U: ilqg.solve(task, x, U, ilqg.make_params(iterations=2)))
-    U_bad = jnp.zeros((10, 1)).at[3].set(jnp.nan)
+def test_ilqg_guards_nan_warm_start_and_state(cartpole_solve):
+    task, solve = cartpole_solve
+    U_bad = jnp.zeros((30, 1)).at[3].set(jnp.nan)
     r = solve(task.x0, U_bad)
     assert bool(jnp.all(jnp.isfinite(r.U)))
-    r = solve(task.x0.at[1].set(jnp.nan), jnp.zeros((10, 1)))
+    r = solve(task.x0.at[1].set(jnp.nan), jnp.zeros((30, 1)))
     assert bool(jnp.all(jnp.isfinite(r.U)))
     assert bool(r.nonfinite) and not bool(r.accepted)
 
