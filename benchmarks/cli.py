@@ -15,8 +15,10 @@ Output of ``run`` (and ``quick``, ``ablate``) in ``DIR``:
 
 * ``parts/<task>__<label>.jsonl`` -- one file per finished (task, method), written
   atomically (``.tmp`` then ``os.replace``) as soon as that pair finishes;
-* ``results.jsonl`` -- all parts concatenated (sorted by file name), rebuilt
-  atomically after every pair; one JSON object per episode;
+* ``results.jsonl`` -- all parts in ``DIR/parts`` concatenated (sorted by file
+  name), rebuilt atomically after every pair; one JSON object per episode. A later
+  ``--resume`` run with more tasks or methods adds its parts to the same folder;
+  ``--overwrite`` starts the folder over;
 * ``manifest.json`` -- versions, devices, git commit, command lines, the label, and
   per pair the full hyperparameters and task config.
 
@@ -244,13 +246,22 @@ class Pair:
         return safe_name(self.key) + ".jsonl"
 
 
+_BUILT: dict[str, tuple[Any, Any]] = {}
+
+
 def build(pair: Pair):
-    """``(task, controller)``; raises the library's ``ValueError``/``TypeError``."""
+    """``(task, controller)``; raises the library's ``ValueError``/``TypeError``.
+
+    Built once per process and settings (building a task traces an MJX step).
+    """
     import tasks as task_registry
     from into_jax import methods
 
-    task = task_registry.get(pair.task, **pair.task_overrides)
-    return task, methods.make_controller(pair.method, task, **pair.overrides)
+    key = dumps([pair.task, pair.method, pair.overrides, pair.task_overrides], sort_keys=True)
+    if key not in _BUILT:
+        task = task_registry.get(pair.task, **pair.task_overrides)
+        _BUILT[key] = (task, methods.make_controller(pair.method, task, **pair.overrides))
+    return _BUILT[key]
 
 
 def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
@@ -267,6 +278,7 @@ def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
             overrides=pair.overrides,
             task_overrides=pair.task_overrides,
             hyperparameters=methods.hyperparameters(pair.method, task, **pair.overrides),
+            effective_hyperparameters=effective_hyperparameters(pair.method, task, pair.overrides),
             task_config=config,
             seeds=list(seeds),
             episode_steps=task.episode_steps,
@@ -274,6 +286,38 @@ def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
             dt=task.dt,
         )
     )
+
+
+def effective_hyperparameters(method: str, task, overrides: dict) -> dict[str, Any] | None:
+    """The task's defaults and overrides, filled in with the functions' own defaults.
+
+    ``methods.hyperparameters`` holds only what the task and the overrides set; here
+    the keyword defaults of the method's function (e.g. InTO's ``k``, ``covariance``)
+    and of iLQG's ``make_params`` complete it. Best effort: ``None`` if unavailable.
+    """
+    import inspect
+
+    from into_jax import methods
+
+    try:
+        fn = methods.METHODS[method]
+        from into_jax.ilqg import make_params
+
+        out: dict[str, Any] = {}
+        sig = inspect.signature(fn)
+        takes_ilqg = method == "ilqg" or any(
+            p.kind is p.VAR_KEYWORD for p in sig.parameters.values()
+        )
+        for name, p in sig.parameters.items():
+            if name != "task" and p.kind is p.KEYWORD_ONLY and p.default is not p.empty:
+                out[name] = p.default
+        if takes_ilqg:
+            for name, p in inspect.signature(make_params).parameters.items():
+                if p.default is not p.empty:
+                    out[name] = p.default
+        return {**out, **methods.hyperparameters(method, task, **overrides)}
+    except Exception:  # noqa: BLE001 - informative only
+        return None
 
 
 def fingerprint(settings: dict[str, Any]) -> str:
@@ -464,6 +508,8 @@ def execute(parser, args, pairs: Sequence[Pair], argv: Sequence[str]) -> list[di
         if args.overwrite:
             for name in existing:
                 (parts / name).unlink()
+            for name in ("manifest.json", "results.jsonl"):
+                (out / name).unlink(missing_ok=True)
         for pair in pairs:
             if args.resume and pair.part_name in existing:
                 recs = read_jsonl(parts / pair.part_name)
@@ -680,7 +726,7 @@ def _fmt(v: float) -> str:
 
 def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
     """InTO variants: sample_around, covariance, k in {0, 0.5, 1}, beta x {0.1, 1, 10}."""
-    hyper = {
+    hyper = effective_hyperparameters("into", task, base) or {
         "sample_around": "previous",
         "covariance": "quu",
         "k": 1.0,

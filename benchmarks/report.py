@@ -375,7 +375,13 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
         out.append((claim, UNMEASURED, "needs MPPI on obstacle_avoidance"))
     else:
         ok = 10.0 <= s["success_rate"] <= 40.0
-        out.append((claim, HOLDS if ok else FAILS, f"{_success_cell(s)} %"))
+        out.append(
+            (
+                claim,
+                HOLDS if ok else FAILS,
+                f"{s['success_rate']:.0f} % ({s['successes']}/{s['n']})",
+            )
+        )
 
     # 6. InTO 100 % on all four tasks.
     claim = "InTO reaches 100 % success on all four tasks"
@@ -506,7 +512,11 @@ def plot(records: Iterable[dict], folder: str | Path) -> list[Path]:
     fig, axes = grid("Success rate")
     for ax, task in zip(axes, tasks, strict=True):
         labels = by_task[task]
-        ax.bar(range(len(labels)), [stats[(task, lab)]["success_rate"] for lab in labels])
+        rates = [stats[(task, lab)]["success_rate"] for lab in labels]
+        ax.bar(range(len(labels)), rates)
+        for i, lab in enumerate(labels):
+            s = stats[(task, lab)]
+            ax.text(i, s["success_rate"] + 1, f"{s['successes']}/{s['n']}", ha="center", fontsize=8)
         ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
         ax.set_ylim(0, 105)
         ax.set_ylabel("% success")
@@ -544,7 +554,8 @@ def plot(records: Iterable[dict], folder: str | Path) -> list[Path]:
             ax.plot([dt * i for i in range(len(curve))], curve, label=f"{lab} (seed {r['seed']})")
             drawn = True
         if drawn:
-            ax.set_yscale("symlog")
+            if all(v > 0 for line in ax.get_lines() for v in line.get_ydata()):
+                ax.set_yscale("log")
             ax.legend(fontsize=7)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("running cost")
