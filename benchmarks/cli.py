@@ -25,10 +25,12 @@ Output of ``run`` (and ``quick``, ``ablate``) in ``DIR``:
 Per-episode record fields: ``task``, ``method`` (registry name), ``label`` (the
 method plus any ablation, e.g. ``into[k=0.5]``), ``seed``, ``cost`` (total running
 cost until completion), ``success``, ``steps`` (control steps until completion or
-the budget), ``guard_steps``, ``plant_nonfinite``, ``episode_steps`` (the budget),
-``planning_time_s``, ``batch_time_s``, ``compile_time_s``, ``median_step_time_s``,
-``step_compile_time_s``, ``num_samples`` and, for the first seed of each pair only,
-``cost_curve`` (the running cost of each executed step, ``steps`` values).
+the budget), ``guard_steps``, ``plant_nonfinite``, ``failed`` (the task's failure
+criterion ended the episode; ``null`` where the library has none),
+``episode_steps`` (the budget), ``planning_time_s``, ``batch_time_s``,
+``compile_time_s``, ``median_step_time_s``, ``step_compile_time_s``, ``num_samples``
+and, for the first seed of each pair only, ``cost_curve`` (the running cost of each
+executed step, ``steps`` values).
 
 Timing definitions. All seeds of one pair run as one compiled program
 (``jax.jit(vmap(run_episode))``). ``compile_time_s`` is the wall time of
@@ -421,6 +423,7 @@ def run_pair(
             steps=n,
             guard_steps=int(result.guard_steps[i]),
             plant_nonfinite=bool(result.plant_nonfinite[i]),
+            failed=bool(result.failed[i]) if hasattr(result, "failed") else None,
             episode_steps=int(num_steps),
             horizon=int(task.horizon),
             dt=float(task.dt),
