@@ -63,6 +63,31 @@ def floor_jacfwd(task, T, repeats):
     return _time(lambda X, U: derivatives.linearize(task, X, U).A, X, U, repeats=repeats)
 
 
+def ilqg_pieces(task, repeats):
+    """Compile and run time of each piece of one iLQG iteration at T = horizon."""
+    from into_jax import derivatives, ilqg, lqr
+    from into_jax.rollout import rollout
+
+    T = task.horizon
+    U = jnp.zeros((T, task.nu))
+    X = rollout(task, task.x0, U).X
+    lin = derivatives.linearize(task, X, U)
+    cd = derivatives.quadratize(task, X, U)
+    lo, hi = task.u_lower - U, task.u_upper - U
+    params = ilqg.make_params(iterations=1)
+    pieces = {
+        "rollout": (lambda U: rollout(task, task.x0, U).smooth_cost, (U,)),
+        "linearize (vmap over T of jacfwd)": (
+            lambda X, U: derivatives.linearize(task, X, U).A,
+            (X, U),
+        ),
+        "quadratize": (lambda X, U: derivatives.quadratize(task, X, U).lxx, (X, U)),
+        "backward pass": (lambda: lqr.backward_pass(lin.A, lin.B, cd, 1e-6, lo, hi).k, ()),
+        "ilqg.solve, 1 iteration": (lambda U: ilqg.solve(task, task.x0, U, params).U, (U,)),
+    }
+    return {name: _time(fn, *args, repeats=repeats) for name, (fn, args) in pieces.items()}
+
+
 def method_step(task, method, repeats):
     import into_jax
 
@@ -88,10 +113,11 @@ def main(argv=None):
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="cartpole")
-    p.add_argument("--methods", default="into,mppi,naive,ilqg")
+    p.add_argument("--methods", default="into,mppi,naive,ilqg", help="'' for none")
     p.add_argument("--K", default="1,8,64,512,4096", help="sample counts of the floor")
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--out", default=None)
+    p.add_argument("--pieces", action="store_true", help="also time the iLQG pieces")
     a = p.parse_args(argv)
     import mujoco
 
@@ -116,10 +142,14 @@ def main(argv=None):
             c, t = floor_rollout(task, K, T, a.repeats)
             rows.append(dict(task=name, what="rollout + costs", K=K, T=T, compile_s=c, median_s=t))
             print(rows[-1], flush=True)
+        if a.pieces:
+            for what, (c, t) in ilqg_pieces(task, a.repeats).items():
+                rows.append(dict(task=name, what=what, K=1, T=T, compile_s=c, median_s=t))
+                print(rows[-1], flush=True)
         c, t = floor_jacfwd(task, T, a.repeats)
         rows.append(dict(task=name, what="jacfwd over T", K=1, T=T, compile_s=c, median_s=t))
         print(rows[-1], flush=True)
-        for m in a.methods.split(","):
+        for m in [m for m in a.methods.split(",") if m]:
             c, t = method_step(task, m, a.repeats)
             K = task.defaults.get(m, {}).get("num_samples", 0)
             rows.append(dict(task=name, what=f"mpc step: {m}", K=K, T=T, compile_s=c, median_s=t))
