@@ -303,7 +303,9 @@ def make_task(mjcf: str | os.PathLike | mujoco.MjModel, **kwargs: Any) -> Task:
         geometry MJX cannot collide, or a cost returns the wrong shape.
     """
     mj_model = mjcf if isinstance(mjcf, mujoco.MjModel) else load_mjcf(mjcf)
-    kwargs.setdefault("name", mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_MODEL, 0) or "custom")
+    # The model's name is the first string of MuJoCo's name buffer.
+    model_name = bytes(mj_model.names).split(b"\0", 1)[0].decode() or "custom"
+    kwargs.setdefault("name", model_name)
     return Task(mj_model, **kwargs)
 
 
