@@ -588,6 +588,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=os.path.join("out", "quick"))
     p.add_argument("--tasks", default="cartpole")
     _common_run_args(p, seeds_default=3)
+    # Quick must finish in minutes on a laptop CPU, where each MJX program costs about
+    # a minute to compile: a 7 s budget (iLQG swings up in 4.5-5.7 s here), no second
+    # program for step timing (time per step comes from the episode batch), and a
+    # fresh folder each time.
+    p.set_defaults(episode_steps=700, step_timing_calls=0, overwrite=True)
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR")
     p.add_argument("--tasks", required=True, help="T1,T2 or all")

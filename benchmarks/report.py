@@ -263,13 +263,26 @@ def markdown_table(records: Iterable[dict], manifest: dict | None = None) -> str
 
 
 def quick_table(records: Iterable[dict]) -> str:
-    """method | mean cost | success % | median step time | compile time."""
+    """method | mean cost | success % | median step time | compile time.
+
+    Without a timed single step (``--step-timing-calls 0``), the step time is the
+    median over episodes of the batch's planning time per executed step.
+    """
+    records = list(records)
     stats = summarize(records)
+    per_step: dict[tuple, list[float]] = {}
+    for r in records:
+        if r.get("steps"):
+            per_step.setdefault((r["task"], r["label"]), []).append(
+                r["planning_time_s"] / r["steps"]
+            )
     head = ["Task", "Method", "Mean cost", "% success", "Median step (ms)", "Compile (s)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key in _order(stats):
         s = stats[key]
         step, comp = s["median_step_time_s"], s["compile_time_s"]
+        if step is None and per_step.get((s["task"], s["label"])):
+            step = statistics.median(per_step[(s["task"], s["label"])])
         lines.append(
             "| "
             + " | ".join(
