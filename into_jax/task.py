@@ -338,3 +338,27 @@ def min_pair_distance(data: mjx.Data, geoms_a: np.ndarray, geoms_b: np.ndarray) 
     in_b1, in_a2 = jnp.isin(g1, geoms_b), jnp.isin(g2, geoms_a)
     pair = (in_a1 & in_b2) | (in_b1 & in_a2)
     return jnp.min(jnp.where(pair, contact.dist, jnp.inf), initial=jnp.inf)
+
+
+def pair_distance_feature(
+    mj_model: mujoco.MjModel, geoms_a: list[str], geoms_b: list[str]
+) -> ContactFeatures:
+    """``contact_features`` of one entry: the smallest contact distance between the
+    named geom sets (:func:`min_pair_distance`), shape ``[1]``."""
+    a, b = geom_ids(mj_model, geoms_a), geom_ids(mj_model, geoms_b)
+
+    def contact_features(data: mjx.Data) -> jax.Array:
+        return jnp.reshape(min_pair_distance(data, a, b), (1,))
+
+    return contact_features
+
+
+def quadratic_form(goal: jax.Array, weight: jax.Array) -> TerminalCost:
+    """``x -> (x - goal)' W (x - goal)``, in the dtype of ``x``."""
+
+    def cost(x: jax.Array) -> jax.Array:
+        e = x - goal.astype(x.dtype)
+        return e @ weight.astype(x.dtype) @ e
+
+    return cost
+

@@ -45,7 +45,7 @@ from typing import Any
 import jax.numpy as jnp
 import mujoco
 
-from into_jax.task import Task, geom_ids, load_mjcf, min_pair_distance
+from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
 
 XML = os.path.join(os.path.dirname(__file__), "finger_spinner.xml")
 
@@ -76,18 +76,14 @@ def default_config() -> dict[str, Any]:
     )
 
 
-def state_error(x):
-    e = x - GOAL.astype(x.dtype)
-    return e @ Q.astype(x.dtype) @ e
+
+
+state_error = quadratic_form(GOAL, Q)
+terminal_cost = quadratic_form(GOAL, Q_T)
 
 
 def running_cost(x, u):
     return state_error(x) + u @ R.astype(u.dtype) @ u
-
-
-def terminal_cost(x):
-    e = x - GOAL.astype(x.dtype)
-    return e @ Q_T.astype(x.dtype) @ e
 
 
 def in_contact(features):
@@ -111,10 +107,7 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
     """
     config = {**default_config(), **overrides}
     mj_model = load_mjcf(XML) if mj_model is None else mj_model
-    finger, spinner = geom_ids(mj_model, FINGER_GEOMS), geom_ids(mj_model, OBJECT_GEOMS)
-
-    def contact_features(data):
-        return jnp.reshape(min_pair_distance(data, finger, spinner), (1,))
+    contact_features = pair_distance_feature(mj_model, FINGER_GEOMS, OBJECT_GEOMS)
 
     return Task(
         mj_model,
