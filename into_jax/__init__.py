@@ -5,7 +5,8 @@ Public API::
     import into_jax, tasks
     task = tasks.get("cartpole")
     controller = into_jax.make_controller("into", task)
-    result = jax.jit(into_jax.run_episode, static_argnums=(0, 1, 4))(task, controller, x0, key)
+    episode = jax.jit(lambda x0, key: into_jax.run_episode(task, controller, x0, key))
+    result = episode(task.x0, jax.random.PRNGKey(0))
 """
 
 from into_jax import derivatives, dynamics, ilqg, lqr, mpc, rollout, sampler
