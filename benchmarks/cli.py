@@ -5,7 +5,7 @@ Subcommands::
     into-bench quick  [--out DIR] [--tasks T1,T2] [--seeds N]
     into-bench run    --tasks T1,T2|all --methods into,mppi,naive,ilqg|all --seeds N
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
-                      [--devices N]
+                      [--devices N]   (seeds split over N devices; default all)
     into-bench table  DIR [--out FILE.md]
     into-bench plot   DIR [--out PLOTDIR]
     into-bench video  --task T --method M --seed S --out FILE.mp4 [--steps N]
@@ -28,7 +28,8 @@ cost until completion), ``success``, ``steps`` (control steps until completion o
 the budget), ``guard_steps``, ``plant_nonfinite``, ``failed`` (the task's failure
 criterion ended the episode; ``null`` where the library has none),
 ``episode_steps`` (the budget), ``planning_time_s``, ``batch_time_s``,
-``compile_time_s``, ``median_step_time_s``, ``step_compile_time_s``, ``num_samples``
+``compile_time_s``, ``median_step_time_s``, ``step_compile_time_s``, ``num_samples``,
+``num_devices`` (devices the seeds were split over)
 and, for the first seed of each pair only, ``cost_curve`` (the running cost of each
 executed step, ``steps`` values).
 
@@ -349,8 +350,8 @@ _PROGRAMS: dict[tuple, tuple[Any, float]] = {}
 _STEPS: dict[tuple, tuple[Any, float]] = {}
 
 
-def _program_key(settings: dict, n_seeds: int, device: Any) -> tuple:
-    return (fingerprint({**settings, "seeds": None}), n_seeds, str(device))
+def _program_key(settings: dict, n_seeds: int, device: Any, n_devices: int = 1) -> tuple:
+    return (fingerprint({**settings, "seeds": None}), n_seeds, str(device), n_devices)
 
 
 def time_mpc_step(step, controller, x0, key, calls: int) -> float:
@@ -371,21 +372,37 @@ def time_mpc_step(step, controller, x0, key, calls: int) -> float:
 
 
 def run_pair(
-    pair: Pair, seeds: Sequence[int], settings: dict, step_calls: int, device: Any = None
+    pair: Pair,
+    seeds: Sequence[int],
+    settings: dict,
+    step_calls: int,
+    device: Any = None,
+    devices: Sequence[Any] | None = None,
 ) -> list[dict]:
-    """Runs all seeds of ``pair`` as one compiled program; one record per episode."""
+    """Runs all seeds of ``pair`` as one compiled program; one record per episode.
+
+    With several ``devices`` the seeds are split over them
+    (:func:`into_jax.sharding.run_episodes_sharded`); one device runs ``run_episodes``.
+    """
     import jax
     import numpy as np
 
     from into_jax import mpc
+    from into_jax.sharding import run_episodes_sharded
 
     task, controller = build(pair)
     num_steps = task.episode_steps
     x0s, keys = mpc.seed_inputs(task, list(seeds))
-    pkey = _program_key(settings, len(seeds), device)
+    devices = list(devices) if devices else [device if device is not None else jax.devices()[0]]
+    n_dev = len(devices)
+    pkey = _program_key(settings, len(seeds), device, n_dev)
     reused = pkey in _PROGRAMS
     if not reused:
-        fn = jax.jit(lambda x0s, keys: mpc.run_episodes(task, controller, x0s, keys, num_steps))
+        fn = jax.jit(
+            lambda x0s, keys: run_episodes_sharded(
+                task, controller, x0s, keys, num_steps, devices=devices
+            )
+        )
         t0 = time.perf_counter()
         compiled = fn.lower(x0s, keys).compile()
         _PROGRAMS[pkey] = (compiled, time.perf_counter() - t0)
@@ -433,6 +450,7 @@ def run_pair(
             num_seeds_in_batch=len(seeds),
             compile_time_s=compile_s,
             compile_reused=reused,
+            num_devices=n_dev,
             median_step_time_s=median_step,
             step_compile_time_s=step_compile,
             settings_fingerprint=fp,
@@ -479,6 +497,7 @@ def write_manifest(out: Path, args, pairs_settings: dict, argv: Sequence[str], c
         devices=[str(d) for d in jax.devices()],
         device_kind=jax.devices()[0].device_kind,
         num_devices_used=args.devices,
+        devices_used=[str(d) for d in getattr(args, "device_list", [])],
         git_commit=git_commit(),
         compilation_cache_dir=cache,
         seeds=list(args.seed_list),
@@ -493,9 +512,14 @@ def execute(parser, args, pairs: Sequence[Pair], argv: Sequence[str]) -> list[di
     import jax
     from tqdm import tqdm
 
-    if args.devices is not None and not 1 <= args.devices <= len(jax.devices()):
-        parser.error(f"--devices: must be in 1..{len(jax.devices())}, got {args.devices}")
-    args.devices = args.devices or 1
+    platform = getattr(args.device, "platform", None)
+    available = jax.devices(platform) if platform else jax.devices()
+    if args.devices is not None and not 1 <= args.devices <= len(available):
+        parser.error(f"--devices: must be in 1..{len(available)}, got {args.devices}")
+    # All devices of the chosen platform by default; a given device comes first.
+    ordered = [args.device, *[d for d in available if d != args.device]]
+    args.device_list = ordered[: args.devices or len(available)]
+    args.devices = len(args.device_list)
     seeds = args.seed_list
     settings = validate_pairs(parser, pairs, seeds)
     out = Path(args.out)
@@ -537,7 +561,14 @@ def execute(parser, args, pairs: Sequence[Pair], argv: Sequence[str]) -> list[di
         if args.fail_after is not None and finished >= args.fail_after:
             raise InjectedFailure(f"injected failure before {pair.key} (--_fail-after)")
         with jax.default_device(args.device):
-            records = run_pair(pair, seeds, settings[pair.key], args.step_timing_calls, args.device)
+            records = run_pair(
+                pair,
+                seeds,
+                settings[pair.key],
+                args.step_timing_calls,
+                args.device,
+                args.device_list,
+            )
         atomic_write(parts / pair.part_name, "".join(dumps(r) + "\n" for r in records))
         rebuild_results(out)
         finished += 1
@@ -566,7 +597,11 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
     )
     p.add_argument("--resume", action="store_true", help="skip (task, method) pairs done in DIR")
     p.add_argument("--overwrite", action="store_true", help="delete earlier results in DIR")
-    p.add_argument("--devices", type=int, help="devices to shard seeds over (recorded)")
+    p.add_argument(
+        "--devices",
+        type=positive_int,
+        help="devices to split the seeds over (default: all visible devices)",
+    )
     p.add_argument("--label", help="run label for the manifest (default: cpu / gpu)")
     p.add_argument(
         "--step-timing-calls",
