@@ -1,13 +1,27 @@
-"""Timing of the physics floor and of one control step of each method.
+"""Timing of the physics floor, of our parts against it, and of whole episodes.
 
-    python -m benchmarks.perf --tasks cartpole --out perf.json
+    python -m benchmarks.perf --tasks cartpole --out perf.json [--plot DIR]
 
-* floor: a ``vmap``ped ``lax.scan`` of the bare control step over ``K x T``;
-* jacfwd floor: ``vmap`` over ``T`` of ``jax.jacfwd`` of the control step;
-* per method: the jitted MPC step (controller + plant), at the task's defaults.
+Rows (each with its compile time), per task:
 
-Every figure is the median of ``--repeats`` calls after one warm-up call, timed
-with ``block_until_ready``; compile time is ``lower().compile()`` wall time.
+* ``floor: bare steps``: a ``vmap``ped ``lax.scan`` of the bare control step, ``K x T``;
+* ``rollout + costs``: the sampler's rollout (:func:`into_jax.rollout.rollout_batch`);
+* ``sampler step``: noise, rollout, the DESIGN.md weights and the weighted mean
+  (:func:`into_jax.sampler.sample_step`, ``k = 0``), at the same ``K x T``;
+* the same three over ``T`` in ``--T`` at ``K = --T-K`` (scaling in T);
+* ``jacfwd over T``: ``vmap`` over ``T`` of ``jax.jacfwd`` of the control step;
+* ``--pieces``: the pieces of one iLQG iteration;
+* ``mpc step: M``: one jitted control step of each method at the task's (paper's)
+  sample counts, beside the paper's own C++ per-step time;
+* ``episodes: M, S seeds``: the seed-batched episode program
+  (:func:`into_jax.mpc.run_episodes`) of ``--episode-steps`` steps for ``S`` in
+  ``--seeds`` (scaling in the number of seeds).
+
+Every figure is the median of ``--repeats`` calls after one warm-up call (episodes:
+``--episode-repeats``), timed with ``block_until_ready``; compile time is
+``lower().compile()`` wall time. ``--out`` is rewritten (atomically) after every
+row, so a run cut off by a time limit keeps what it measured; ``--resume`` skips
+rows already in ``--out``.
 """
 
 from __future__ import annotations
@@ -17,6 +31,7 @@ import json
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -53,6 +68,19 @@ def floor_bare_steps(task, K, T, repeats):
         return jax.vmap(one)(U)
 
     return _time(run, U, repeats=repeats)
+
+
+def sampler_step(task, K, T, repeats):
+    """One sampler update at ``K x T``: noise, rollout, weights, weighted mean."""
+    from into_jax import sampler
+
+    noise = sampler.make_noise(0.25, task.nu)
+    U_m = jnp.zeros((T, task.nu))
+
+    def run(key):
+        return sampler.sample_step(task, task.x0, key, U_m, noise, K, 0.1).U
+
+    return _time(run, jax.random.PRNGKey(0), repeats=repeats)
 
 
 def floor_jacfwd(task, T, repeats):
@@ -108,6 +136,129 @@ def method_step(task, method, repeats):
     return compile_s, statistics.median(times)
 
 
+def episodes(task, method, num_seeds, num_steps, repeats):
+    """The seed-batched episode program: compile and median wall time."""
+    import into_jax
+
+    ctrl = into_jax.make_controller(method, task)
+    x0s, keys = into_jax.seed_inputs(task, list(range(num_seeds)))
+    return _time(
+        lambda x0s, keys: into_jax.run_episodes(task, ctrl, x0s, keys, num_steps).total_cost,
+        x0s,
+        keys,
+        repeats=repeats,
+    )
+
+
+# The paper's C++ per-step time: its Table I planning time over the control steps
+# the authors' code ran (1500 / 2000 / 2000 / 1250), in seconds per step.
+PAPER_EPISODE_STEPS = {
+    "cartpole": 1500,
+    "finger_spinner": 2000,
+    "push_object": 2000,
+    "obstacle_avoidance": 1250,
+}
+
+
+def paper_step_time(task: str, method: str) -> float | None:
+    from benchmarks.report import PAPER_TABLE_I
+
+    ref = PAPER_TABLE_I.get(task, {}).get(method)
+    if ref is None or ref[2] is None or task not in PAPER_EPISODE_STEPS:
+        return None
+    return ref[2] / PAPER_EPISODE_STEPS[task]
+
+
+def _ints(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v.strip()]
+
+
+def _write(path, meta, rows):
+    from benchmarks.cli import atomic_write
+
+    atomic_write(Path(path), json.dumps(dict(meta=meta, rows=rows), indent=1) + "\n")
+
+
+def ratios(rows: list[dict]) -> list[str]:
+    """Side-by-side ratios of one run: sampler / floor, InTO / paper, S seeds / 1 seed."""
+    out = []
+    by = {(r["task"], r["what"], r["K"], r["T"]): r for r in rows}
+    for (task, what, K, T), r in by.items():
+        if what == "sampler step":
+            f = by.get((task, "floor: bare steps", K, T))
+            if f:
+                out.append(
+                    f"{task}: sampler step / floor at K={K}, T={T}: "
+                    f"{r['median_s'] / f['median_s']:.2f}x"
+                )
+        if what.startswith("mpc step: ") and r.get("paper_s"):
+            out.append(
+                f"{task}: {what} {1e3 * r['median_s']:.2f} ms vs the paper's "
+                f"{1e3 * r['paper_s']:.2f} ms per step: {r['paper_s'] / r['median_s']:.2f}x faster"
+            )
+        if what.startswith("episodes: ") and r.get("seeds", 1) > 1:
+            one = [
+                q
+                for q in rows
+                if q["task"] == task
+                and q.get("method") == r.get("method")
+                and q.get("seeds") == 1
+                and q["what"].startswith("episodes: ")
+            ]
+            if one:
+                out.append(
+                    f"{task}: {r['method']} {r['seeds']} seeds / 1 seed "
+                    f"({r['episode_steps']} steps): {r['median_s'] / one[0]['median_s']:.2f}x"
+                )
+    return out
+
+
+def plot(rows: list[dict], folder) -> list[Path]:
+    """Scaling plots (PNG): time against K, against T, and against the seed count."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    task_names = sorted({r["task"] for r in rows})
+    # The T sweep runs at one K; the K sweep's row at that K (T = horizon) joins it.
+    t_ks = {r["K"] for r in rows if r.get("sweep") == "T"}
+    t_whats = {r["what"] for r in rows if r.get("sweep") == "T"}
+    series = [
+        ("K", "scaling_K.png", lambda r: r.get("sweep") == "K", "samples K (T fixed)"),
+        ("T", "scaling_T.png", lambda r: r["K"] in t_ks and r["what"] in t_whats, "horizon T"),
+        ("seeds", "scaling_seeds.png", lambda r: r.get("sweep") == "seeds", "seeds S"),
+    ]
+    for xkey, name, keep, xlabel in series:
+        sel = [r for r in rows if keep(r)]
+        if not sel:
+            continue
+        fig, axes = plt.subplots(1, len(task_names), figsize=(4.5 * len(task_names), 3.6))
+        axes = [axes] if len(task_names) == 1 else list(axes)
+        for ax, task in zip(axes, task_names, strict=True):
+            for what in sorted({r["what"] for r in sel if r["task"] == task}):
+                pts = sorted(
+                    (r[xkey], r["median_s"]) for r in sel if r["task"] == task and r["what"] == what
+                )
+                if pts:
+                    ax.plot(*zip(*pts, strict=True), marker="o", label=what)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("median wall time (s)")
+            ax.set_title(task)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = folder / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
 def main(argv=None):
     import tasks
 
@@ -115,54 +266,134 @@ def main(argv=None):
     p.add_argument("--tasks", default="cartpole")
     p.add_argument("--methods", default="into,mppi,naive,ilqg", help="'' for none")
     p.add_argument("--K", default="1,8,64,512,4096", help="sample counts of the floor")
+    p.add_argument("--T", default="", help="horizons for the T sweep (at K = --T-K)")
+    p.add_argument("--T-K", type=int, default=64, dest="t_k")
+    p.add_argument("--seeds", default="", help="seed counts of the episode sweep, e.g. 1,4,20")
+    p.add_argument("--episode-methods", default="into,mppi")
+    p.add_argument("--episode-steps", type=int, default=100)
     p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--episode-repeats", type=int, default=3)
     p.add_argument("--out", default=None)
+    p.add_argument("--resume", action="store_true", help="skip rows already in --out")
+    p.add_argument("--plot", default=None, help="folder for the scaling PNGs")
     p.add_argument("--pieces", action="store_true", help="also time the iLQG pieces")
     a = p.parse_args(argv)
     import mujoco
+    from mujoco import mjx
 
-    rows = []
     meta = dict(
         jax=jax.__version__,
+        jaxlib=getattr(jax.lib, "__version__", None) or jax.__version__,
         mujoco=mujoco.__version__,
+        mujoco_mjx=getattr(mjx, "__version__", None),
         device=str(jax.devices()[0]),
+        device_kind=jax.devices()[0].device_kind,
         platform=platform.platform(),
         python=platform.python_version(),
+        argv=list(argv) if argv is not None else None,
     )
-    print(json.dumps(meta))
+    rows: list[dict] = []
+    if a.resume and a.out and Path(a.out).exists():
+        rows = json.loads(Path(a.out).read_text())["rows"]
+    done = {(r["task"], r["what"], r["K"], r["T"], r.get("seeds")) for r in rows}
+    print(json.dumps(meta), flush=True)
+
+    def measure(row: dict, fn, *args) -> None:
+        key = (row["task"], row["what"], row["K"], row["T"], row.get("seeds"))
+        if key in done:
+            return
+        c, t = fn(*args)
+        rows.append(dict(row, compile_s=c, median_s=t))
+        done.add(key)
+        print(rows[-1], flush=True)
+        if a.out:
+            _write(a.out, meta, rows)
+
     for name in a.tasks.split(","):
         task = tasks.get(name)
         T = task.horizon
-        for K in [int(k) for k in a.K.split(",")]:
-            c, t = floor_bare_steps(task, K, T, a.repeats)
-            rows.append(
-                dict(task=name, what="floor: bare steps", K=K, T=T, compile_s=c, median_s=t)
+        for K in _ints(a.K):
+            base = dict(task=name, K=K, T=T, sweep="K")
+            measure(
+                dict(base, what="floor: bare steps"),
+                floor_bare_steps,
+                task,
+                K,
+                T,
+                a.repeats,
             )
-            print(rows[-1], flush=True)
-            c, t = floor_rollout(task, K, T, a.repeats)
-            rows.append(dict(task=name, what="rollout + costs", K=K, T=T, compile_s=c, median_s=t))
-            print(rows[-1], flush=True)
+            measure(dict(base, what="rollout + costs"), floor_rollout, task, K, T, a.repeats)
+            measure(dict(base, what="sampler step"), sampler_step, task, K, T, a.repeats)
+        for Tn in _ints(a.T):
+            base = dict(task=name, K=a.t_k, T=Tn, sweep="T")
+            measure(
+                dict(base, what="floor: bare steps"),
+                floor_bare_steps,
+                task,
+                a.t_k,
+                Tn,
+                a.repeats,
+            )
+            measure(dict(base, what="sampler step"), sampler_step, task, a.t_k, Tn, a.repeats)
+        measure(
+            dict(task=name, what="jacfwd over T", K=1, T=T),
+            floor_jacfwd,
+            task,
+            T,
+            a.repeats,
+        )
         if a.pieces:
-            for what, (c, t) in ilqg_pieces(task, a.repeats).items():
-                rows.append(dict(task=name, what=what, K=1, T=T, compile_s=c, median_s=t))
-                print(rows[-1], flush=True)
-        c, t = floor_jacfwd(task, T, a.repeats)
-        rows.append(dict(task=name, what="jacfwd over T", K=1, T=T, compile_s=c, median_s=t))
-        print(rows[-1], flush=True)
+            done_pieces = any(
+                r["task"] == name and r["what"] == "ilqg.solve, 1 iteration" for r in rows
+            )
+            if not done_pieces:
+                for what, (c, t) in ilqg_pieces(task, a.repeats).items():
+                    rows.append(dict(task=name, what=what, K=1, T=T, compile_s=c, median_s=t))
+                    print(rows[-1], flush=True)
+                if a.out:
+                    _write(a.out, meta, rows)
         for m in [m for m in a.methods.split(",") if m]:
-            c, t = method_step(task, m, a.repeats)
             K = task.defaults.get(m, {}).get("num_samples", 0)
-            rows.append(dict(task=name, what=f"mpc step: {m}", K=K, T=T, compile_s=c, median_s=t))
-            print(rows[-1], flush=True)
-    print("\n| task | what | K | T | compile (s) | median (ms) |\n|---|---|---|---|---|---|")
+            measure(
+                dict(task=name, what=f"mpc step: {m}", K=K, T=T, paper_s=paper_step_time(name, m)),
+                method_step,
+                task,
+                m,
+                a.repeats,
+            )
+        for m in [m for m in a.episode_methods.split(",") if m]:
+            K = task.defaults.get(m, {}).get("num_samples", 0)
+            for S in _ints(a.seeds):
+                measure(
+                    dict(
+                        task=name,
+                        what=f"episodes: {m}",
+                        method=m,
+                        K=K,
+                        T=T,
+                        seeds=S,
+                        episode_steps=a.episode_steps,
+                        sweep="seeds",
+                    ),
+                    episodes,
+                    task,
+                    m,
+                    S,
+                    a.episode_steps,
+                    a.episode_repeats,
+                )
+    print("\n| task | what | K | T | seeds | compile (s) | median (ms) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['task']} | {r['what']} | {r['K']} | {r['T']} | {r['compile_s']:.1f} | "
-            f"{1e3 * r['median_s']:.3f} |"
+            f"| {r['task']} | {r['what']} | {r['K']} | {r['T']} | {r.get('seeds', '')} | "
+            f"{r['compile_s']:.1f} | {1e3 * r['median_s']:.3f} |"
         )
-    if a.out:
-        with open(a.out, "w") as f:
-            json.dump(dict(meta=meta, rows=rows), f, indent=1)
+    for line in ratios(rows):
+        print(line)
+    if a.plot:
+        for path in plot(rows, a.plot):
+            print(f"wrote {path}")
 
 
 if __name__ == "__main__":
