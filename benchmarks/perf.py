@@ -278,14 +278,15 @@ def main(argv=None):
     p.add_argument("--plot", default=None, help="folder for the scaling PNGs")
     p.add_argument("--pieces", action="store_true", help="also time the iLQG pieces")
     a = p.parse_args(argv)
+    import importlib.metadata
+
     import mujoco
-    from mujoco import mjx
 
     meta = dict(
         jax=jax.__version__,
         jaxlib=getattr(jax.lib, "__version__", None) or jax.__version__,
         mujoco=mujoco.__version__,
-        mujoco_mjx=getattr(mjx, "__version__", None),
+        mujoco_mjx=importlib.metadata.version("mujoco-mjx"),
         device=str(jax.devices()[0]),
         device_kind=jax.devices()[0].device_kind,
         platform=platform.platform(),
