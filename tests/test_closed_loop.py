@@ -48,4 +48,4 @@ def test_swing_up_within_budget(task, method):
     assert np.all(np.abs(angle) < 0.2)
     # Cost is only counted until completion.
     np.testing.assert_allclose(r.total_cost, jnp.sum(r.costs, axis=1), rtol=1e-5)
-    assert float(jnp.abs(r.costs[0, int(r.steps[0]):]).sum()) == 0.0
+    assert float(jnp.abs(r.costs[0, int(r.steps[0]) :]).sum()) == 0.0

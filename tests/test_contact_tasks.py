@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from fast_compile import fast_jit
 
 import tasks
 from into_jax.rollout import rollout
@@ -98,7 +99,7 @@ def results():
 
             trajs, A, B = jax.tree_util.tree_map(
                 np.asarray,
-                jax.jit(everything)(
+                fast_jit(everything)(
                     jnp.asarray(x0s), jnp.asarray(Us), jnp.asarray(xj), jnp.asarray(uj)
                 ),
             )

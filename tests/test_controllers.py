@@ -86,8 +86,7 @@ def test_sampler_never_returns_nan_control(short_task, mppi_step):
     ctrl, step = mppi_step
     # A NaN state makes every sample cost NaN: the guard falls back to the previous plan.
     U0 = jnp.full((8, 1), 0.25)
-    u, state, info, _ = step(ctrl.init(U0), short_task.x0.at[1].set(jnp.nan),
-                             jax.random.PRNGKey(0))
+    u, state, info, _ = step(ctrl.init(U0), short_task.x0.at[1].set(jnp.nan), jax.random.PRNGKey(0))
     assert bool(info.fallback)
     assert bool(jnp.all(jnp.isfinite(u))) and float(u[0]) == pytest.approx(0.25)
     assert bool(jnp.all(jnp.isfinite(state.U)))

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from fast_compile import fast_jit
 
 import tasks
 from into_jax import derivatives
@@ -17,7 +18,7 @@ POINTS = [
 
 
 def _jacobians_x64(task):
-    f = jax.jit(lambda x, u: derivatives.step_jacobians(task, x, u))
+    f = fast_jit(lambda x, u: derivatives.step_jacobians(task, x, u))
     out = []
     for x, u in POINTS:
         A, B = f(jnp.asarray(x, jnp.float64), jnp.asarray(u, jnp.float64))
@@ -71,11 +72,11 @@ def test_linearize_vmaps_over_time_and_guards_nonfinite():
     task = tasks.get("cartpole", horizon=4)
     X = jnp.tile(task.x0, (5, 1))
     U = jnp.zeros((4, 1))
-    lin = jax.jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
+    lin = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
     assert lin.A.shape == (4, 4, 4) and lin.B.shape == (4, 4, 1)
     assert not bool(lin.nonfinite)
     # A NaN state makes the Jacobians NaN: they come back zeroed and flagged.
-    lin_nan = jax.jit(lambda X, U: derivatives.linearize(task, X, U))(X.at[2].set(jnp.nan), U)
+    lin_nan = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X.at[2].set(jnp.nan), U)
     assert bool(lin_nan.nonfinite)
     assert bool(jnp.all(jnp.isfinite(lin_nan.A))) and bool(jnp.all(jnp.isfinite(lin_nan.B)))
 

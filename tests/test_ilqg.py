@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from fast_compile import fast_jit
 from linear_models import POINT_MASS_XML, analytic_AB
 
 from into_jax import ilqg, lqr, make_task
@@ -52,7 +53,7 @@ def test_one_iteration_reaches_lqr_optimum_x64():
     with jax.enable_x64(True):
         task = _lq_task()
         params = ilqg.make_params(iterations=1, mu_init=0.0, mu_min=0.0)
-        result = jax.jit(lambda x, U: ilqg.solve(task, x, U, params))(
+        result = fast_jit(lambda x, U: ilqg.solve(task, x, U, params))(
             jnp.asarray(X0), jnp.zeros((T, 2))
         )
         assert result.U.dtype == jnp.float64
@@ -71,8 +72,9 @@ def test_one_iteration_reaches_lqr_optimum_x64():
 def test_box_qp_matches_bruteforce_and_unconstrained_newton():
     H = jnp.array([[2.0, 0.5], [0.5, 1.0]])
     g = jnp.array([-3.0, 0.2])
-    x, free, _ = jax.jit(lqr.box_qp)(H, g, -jnp.inf * jnp.ones(2), jnp.inf * jnp.ones(2),
-                                     jnp.zeros(2))
+    x, free, _ = jax.jit(lqr.box_qp)(
+        H, g, -jnp.inf * jnp.ones(2), jnp.inf * jnp.ones(2), jnp.zeros(2)
+    )
     np.testing.assert_allclose(x, -np.linalg.solve(H, g), rtol=1e-6)
     assert bool(jnp.all(free))
     lo, hi = jnp.array([-1.0, -1.0]), jnp.array([1.0, 1.0])
@@ -92,7 +94,7 @@ def cartpole_solve():
 
     task = tasks.get("cartpole", horizon=30)
     params = ilqg.make_params(iterations=5)
-    return task, jax.jit(lambda x, U: ilqg.solve(task, x, U, params))
+    return task, fast_jit(lambda x, U: ilqg.solve(task, x, U, params))
 
 
 def test_ilqg_respects_control_limits_and_improves_cartpole(cartpole_solve):

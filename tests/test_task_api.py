@@ -1,8 +1,9 @@
-"""The task API on any MJCF: bad input is named; every controller runs every task."""
+"""The task API on any MJCF: bad input is named; the controllers run the contact tasks."""
 
 import jax
 import jax.numpy as jnp
 import pytest
+from fast_compile import fast_jit
 
 import into_jax
 import tasks
@@ -73,18 +74,31 @@ def test_custom_task_accepts_a_loaded_model_and_file(tmp_path):
     assert float(task.u_lower[0]) == -1.0 and float(task.u_upper[0]) == 1.0
 
 
-@pytest.mark.parametrize("name", tasks.names())
-@pytest.mark.parametrize("method", into_jax.method_names())
-def test_every_controller_runs_every_task(name, method):
+# One program per (task, method) costs 0.5-2.5 min of trace + compile on a 2-core CPU,
+# so the whole 4 x 4 matrix (about 20 min cold) is not run here: every method runs
+# cartpole in closed loop (tests/test_closed_loop.py), and on each contact task run
+# InTO (iLQG + the KL sampler: the union of what the other three methods call) and
+# MPPI (the sampler without iLQG). `into-bench run --tasks all --methods all` covers
+# the rest.
+CONTACT_MATRIX = [(n, m) for n in tasks.names() if n != "cartpole" for m in ("into", "mppi")]
+
+
+@pytest.mark.parametrize("name, method", CONTACT_MATRIX)
+def test_controllers_run_every_contact_task(name, method):
     """A few jitted MPC steps: finite controls of the right shape (small settings)."""
     task = tasks.get(name, horizon=5)
-    over = {} if method == "ilqg" else dict(num_samples=2)
-    ctrl = into_jax.make_controller(method, task, **over)
-    step = into_jax.make_mpc_step(task, ctrl)
+    ctrl = into_jax.make_controller(method, task, num_samples=2)
+
+    @fast_jit
+    def step(state, x, key):
+        u, state, info = ctrl.step(state, x, key)
+        return u, state, info, task.step(x, u)
+
     state, x = ctrl.init(), task.x0
     for i in range(3):
         u, state, info, x = step(state, x, jax.random.PRNGKey(i))
         assert u.shape == (task.nu,) and state.U.shape == (5, task.nu)
         assert bool(jnp.all(jnp.isfinite(u))) and bool(jnp.all(jnp.isfinite(x)))
         assert bool(jnp.all(u >= task.u_lower)) and bool(jnp.all(u <= task.u_upper))
+        assert bool(jnp.all(jnp.isfinite(info.weights))) and float(info.ess) >= 1.0
     assert step._cache_size() == 1
