@@ -9,16 +9,30 @@ Public API::
     result = episode(task.x0, jax.random.PRNGKey(0))
 """
 
-from into_jax import derivatives, dynamics, ilqg, lqr, mpc, rollout, sampler
+from into_jax import (
+    derivatives,
+    dynamics,
+    ilqg,
+    inspection,
+    lqr,
+    mpc,
+    plotting,
+    render,
+    rollout,
+    sampler,
+)
+from into_jax.cache import enable_compilation_cache
 from into_jax.controller import Controller, PlanState, shift_plan
 from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
+from into_jax.inspection import Reweighted, StepSamples, inspect_step, reweight
 from into_jax.into import SamplerInfo, into, sampler_controller
 from into_jax.methods import make_controller
 from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
 from into_jax.mppi import mppi
 from into_jax.naive import naive
+from into_jax.render import render_frames
 from into_jax.rollout import Trajectory
 from into_jax.task import Task, make_task
 
@@ -27,13 +41,18 @@ __all__ = [
     "EpisodeResult",
     "ILQGResult",
     "PlanState",
+    "Reweighted",
     "SamplerInfo",
+    "StepSamples",
     "Task",
     "Trajectory",
     "derivatives",
     "dynamics",
+    "enable_compilation_cache",
     "ilqg",
     "ilqg_controller",
+    "inspect_step",
+    "inspection",
     "into",
     "lqr",
     "make_controller",
@@ -43,6 +62,10 @@ __all__ = [
     "mpc",
     "mppi",
     "naive",
+    "plotting",
+    "render",
+    "render_frames",
+    "reweight",
     "rollout",
     "run_episode",
     "run_episodes",

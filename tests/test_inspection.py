@@ -1,0 +1,101 @@
+"""``inspect_step`` reproduces ``controller.step``; ``reweight`` is ``log_weights``."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from linear_models import POINT_MASS_XML
+
+import into_jax
+from into_jax import sampler
+
+T = 6
+SETTINGS = {
+    "into": dict(num_samples=16, lambda_=2.0, beta=0.5, k=0.7, noise_sigma=0.3),
+    "mppi": dict(num_samples=16, lambda_=2.0, noise_sigma=0.3),
+}
+
+
+@pytest.fixture(scope="module")
+def task():
+    goal = jnp.array([0.5, -0.3, 0.0, 0.0])
+    return into_jax.make_task(
+        POINT_MASS_XML,
+        running_cost=lambda x, u: jnp.sum((x - goal) ** 2) + 0.1 * jnp.sum(u**2),
+        terminal_cost=lambda x: 10 * jnp.sum((x - goal) ** 2),
+        success=lambda x: jnp.linalg.norm(x - goal) < 1e-2,
+        horizon=T,
+        episode_steps=10,
+        x0=jnp.zeros(4),
+    )
+
+
+@pytest.fixture(scope="module", params=list(SETTINGS))
+def step_pair(request, task):
+    method = request.param
+    kw = SETTINGS[method]
+    ctrl = into_jax.make_controller(method, task, **kw)
+    U = 0.2 * jnp.ones((T, 2))
+    x = jnp.array([0.1, 0.0, 0.2, -0.1])
+    key = jax.random.PRNGKey(3)
+    u, state, info = jax.jit(ctrl.step)(into_jax.PlanState(U), x, key)
+    s = jax.jit(lambda x, U, key: into_jax.inspect_step(task, x, key, U, method, **kw))(x, U, key)
+    return method, (u, state, info), s
+
+
+def test_inspect_step_reproduces_controller_step(step_pair):
+    method, (u, state, info), s = step_pair
+    np.testing.assert_allclose(s.weights, info.weights, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(s.costs, info.sample_costs, rtol=1e-5)
+    np.testing.assert_allclose(s.ess, info.ess, rtol=1e-5)
+    np.testing.assert_allclose(s.u, u, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(s.next_U, state.U, rtol=1e-5, atol=1e-6)
+    assert s.V.shape == (16, T, 2) and s.X.shape == (16, T + 1, 4)
+    np.testing.assert_allclose(s.U, jnp.einsum("k,ktu->tu", s.weights, s.V), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(jnp.sum(s.weights)), 1.0, rtol=1e-5)
+    if method == "into":
+        assert s.ilqg is not None and bool(s.ilqg_valid) and bool(info.ilqg_used)
+        assert float(s.k) == pytest.approx(0.7) and float(s.beta) == pytest.approx(0.5)
+        np.testing.assert_allclose(s.U_m, s.U_prev)  # sample_around="previous"
+    else:
+        assert s.ilqg is None and float(s.k) == 0.0
+
+
+def test_reweight_defaults_give_the_steps_weights(step_pair):
+    _, _, s = step_pair
+    r = into_jax.reweight(s)
+    np.testing.assert_allclose(r.weights, s.weights, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(r.U, s.U, rtol=1e-5, atol=1e-6)
+
+
+def test_reweight_is_log_weights_of_the_same_samples(step_pair):
+    method, _, s = step_pair
+    lam = 50.0
+    if method == "into":
+        r = into_jax.reweight(s, lambda_=lam, k=0.3, beta=2.0)
+        ref = sampler.log_weights(
+            s.costs, s.V, s.U_m, s.noise_precision, lam, 0.3, s.ilqg.U, s.hessian_c / 2.0
+        )
+    else:
+        r = into_jax.reweight(s, lambda_=lam)
+        ref = sampler.log_weights(s.costs, s.V, s.U_m, s.noise_precision, lam)
+        with pytest.raises(ValueError, match="needs iLQG"):
+            into_jax.reweight(s, k=0.5)
+    w_ref = np.exp(ref - ref.max())
+    np.testing.assert_allclose(r.weights, w_ref / w_ref.sum(), rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(r.ess, 1.0 / np.sum(np.asarray(r.weights) ** 2), rtol=1e-5)
+    # A hotter temperature spreads the weight: the ESS does not drop.
+    assert float(into_jax.reweight(s, lambda_=1e6).ess) >= float(s.ess) - 1e-4
+
+
+def test_inspect_step_rejects_methods_without_samples(task):
+    with pytest.raises(ValueError, match="samples nothing"):
+        into_jax.inspect_step(task, task.x0, jax.random.PRNGKey(0), None, "ilqg")
+    with pytest.raises(TypeError, match="naive: unexpected hyperparameter 'k'"):
+        into_jax.inspect_step(
+            task, task.x0, jax.random.PRNGKey(0), None, "naive", num_samples=4, lambda_=1.0, k=0.5
+        )
+    with pytest.raises(ValueError, match="lambda_"):
+        into_jax.inspect_step(
+            task, task.x0, jax.random.PRNGKey(0), None, "mppi", num_samples=4, lambda_=-1.0
+        )
