@@ -173,14 +173,24 @@ def plot_ilqg_band(
     return line, band
 
 
-def plot_weights(ax, weights: Any, costs: Any | None = None, *, label: str | None = None, **kw):
+def plot_weights(
+    ax,
+    weights: Any,
+    costs: Any | None = None,
+    *,
+    label: str | None = None,
+    floor: float = 1e-12,
+    **kw: Any,
+):
     """Weights ``[K]`` against the samples' cost rank (cheapest first) if ``costs`` is
-    given, else against the sample index; log y axis. Returns the Line2D."""
+    given, else against the sample index; log y axis, weights below ``floor`` drawn
+    at ``floor``. Returns the Line2D."""
     w = np.asarray(weights, np.float64).reshape(-1)
     if costs is not None:
         w = w[np.argsort(np.asarray(costs, np.float64).reshape(-1), kind="stable")]
-    (line,) = ax.plot(np.arange(len(w)), np.maximum(w, 1e-300), marker="o", ms=3, label=label, **kw)
+    (line,) = ax.plot(np.arange(len(w)), np.maximum(w, floor), marker="o", ms=3, label=label, **kw)
     ax.set_yscale("log")
+    ax.set_ylim(bottom=floor / 3, top=2.0)
     ax.set_xlabel("sample (by cost rank)" if costs is not None else "sample")
     ax.set_ylabel("weight")
     return line
