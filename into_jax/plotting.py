@@ -79,7 +79,10 @@ def plot_success(ax, success: Mapping[str, Any]):
     bars = ax.bar(range(len(labels)), pct, color="tab:green")
     for i, (n, total) in enumerate(rates.values()):
         ax.text(i, pct[i] + 2, f"{n}/{total}", ha="center", fontsize=9)
-    ax.set_xticks(range(len(labels)), labels)
+    long = max((len(lab) for lab in labels), default=0) > 8
+    ax.set_xticks(
+        range(len(labels)), labels, rotation=20 if long else 0, ha="right" if long else "center"
+    )
     ax.set_ylim(0, 110)
     ax.set_ylabel("% success")
     return bars
