@@ -14,6 +14,7 @@ import json
 
 import nbformat
 import numpy as np
+import pytest
 
 import into_jax
 import tasks
@@ -99,3 +100,23 @@ def test_inside_the_sampler_notebook(tmp_path):
     assert _images(nb) == len(figures)
     text = "".join(o.get("text", "") for o in _outputs(nb, "stream"))
     assert "ESS" in text and "of 32" in text and "iLQG valid True" in text
+
+
+def test_notebook_runner_injects_parameters_after_the_parameter_cell():
+    nb = nbformat.v4.new_notebook(
+        cells=[
+            nbformat.v4.new_markdown_cell("# title"),
+            nbformat.v4.new_code_cell("A = 1\nB = 'x'", metadata={"tags": ["parameters"]}),
+            nbformat.v4.new_code_cell("print(A, B)"),
+        ]
+    )
+    notebook_runner.inject_parameters(nb, {"A": [1, 2], "B": "y"})
+    assert [c.cell_type for c in nb.cells] == ["markdown", "code", "code", "code"]
+    injected = nb.cells[2]
+    assert injected.metadata["tags"] == ["injected-parameters"]
+    namespace = {}
+    exec(nb.cells[1].source + "\n" + injected.source, namespace)
+    assert namespace["A"] == [1, 2] and namespace["B"] == "y"
+    bare = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("A = 1")])
+    with pytest.raises(ValueError, match="parameters"):
+        notebook_runner.inject_parameters(bare, {"A": 2})
