@@ -27,7 +27,7 @@ from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
 from into_jax.inspection import Reweighted, StepSamples, inspect_step, reweight
 from into_jax.into import SamplerInfo, into, sampler_controller
-from into_jax.methods import make_controller
+from into_jax.methods import hyperparameters, make_controller
 from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
 from into_jax.mppi import mppi
@@ -49,6 +49,7 @@ __all__ = [
     "derivatives",
     "dynamics",
     "enable_compilation_cache",
+    "hyperparameters",
     "ilqg",
     "ilqg_controller",
     "inspect_step",
