@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from fast_compile import fast_jit
 from linear_models import POINT_MASS_XML
 
 import into_jax
@@ -38,8 +39,8 @@ def step_pair(request, task):
     U = 0.2 * jnp.ones((T, 2))
     x = jnp.array([0.1, 0.0, 0.2, -0.1])
     key = jax.random.PRNGKey(3)
-    u, state, info = jax.jit(ctrl.step)(into_jax.PlanState(U), x, key)
-    s = jax.jit(lambda x, U, key: into_jax.inspect_step(task, x, key, U, method, **kw))(x, U, key)
+    u, state, info = fast_jit(ctrl.step)(into_jax.PlanState(U), x, key)
+    s = fast_jit(lambda x, U, key: into_jax.inspect_step(task, x, key, U, method, **kw))(x, U, key)
     return method, (u, state, info), s
 
 
