@@ -1,0 +1,154 @@
+r"""Adaptive temperature: the ``lambda`` whose weights hit a target effective sample size.
+
+The weights are those of ``DESIGN.md`` (:func:`into_jax.sampler.log_weights`)::
+
+    log w_i(lambda) = -S_i / lambda + b_i,      w(lambda) = softmax(log w(lambda))
+
+where ``b_i`` collects every term that does not depend on ``lambda`` (the control
+terms of the passive, iLQG and proposal densities; ``b = 0`` for pure tempering).
+Each control step, :func:`solve_temperature` picks ``lambda`` such that::
+
+    ESS(w(lambda)) = 1 / sum_i w_i(lambda)^2 = target * K_finite
+
+by bisection on ``log lambda`` in a fixed-trip ``lax.fori_loop`` (jittable,
+``vmap``-able, no data-dependent trip count). ``K_finite`` counts the samples whose
+cost and ``b`` are finite; the others (NaN or infinite costs, e.g. a rollout that
+diverged) get zero weight and are counted in ``num_excluded``, as in
+:func:`into_jax.sampler.normalize`.
+
+Monotonicity: for pure tempering (``b`` constant), with ``eta = 1/lambda`` and
+``Z(eta) = sum_i exp(-eta S_i)``, ``log ESS = 2 log Z(eta) - log Z(2 eta)``, so::
+
+    d log ESS / d eta = 2 (E_{2 eta}[S] - E_eta[S]) <= 0,
+
+because the tempered mean ``E_eta[S]`` decreases in ``eta`` (its derivative is
+``-Var_eta[S]``). ESS therefore increases with ``lambda``, from 1 (or the number of
+tied minimisers) as ``lambda -> 0`` to ``K`` as ``lambda -> inf``, and bisection
+finds the unique crossing. With a non-constant ``b`` the ESS tends to
+``ESS(softmax(b)) <= K`` as ``lambda -> inf`` and need not be monotone: the
+bisection keeps the invariant ``ESS(lambda_hi) >= target`` whenever the target is
+reached at all, so it returns a crossing, and where the target is unreachable in
+the bracket it returns the bracket's upper end (``reached = False``): the weights
+are then as flat in ``S`` as the bracket allows.
+
+Bracket: ``[lo, hi] * scale`` with ``scale`` the median of ``S_i - min S`` over the
+finite samples (robust to one huge outlier; the maximum if the median is 0, and 1 if
+all costs are equal). The costs are shifted by their minimum before dividing, so
+``-S/lambda`` never overflows.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from into_jax.sampler import effective_sample_size, normalize
+
+
+class TemperatureInfo(NamedTuple):
+    """What :func:`solve_temperature` chose.
+
+    Attributes:
+      lambda_: the chosen temperature ``> 0``: ``[]``.
+      ess: the ESS of the weights at ``lambda_``: ``[]``.
+      target_ess: ``target * K_finite``: ``[]``.
+      num_excluded: samples with a non-finite cost (or ``b``), given zero weight.
+      reached: the ESS at ``lambda_`` is within the search's tolerance of the target
+        (false when the target is unreachable in the bracket or no sample is finite).
+    """
+
+    lambda_: jax.Array
+    ess: jax.Array
+    target_ess: jax.Array
+    num_excluded: jax.Array
+    reached: jax.Array
+
+
+def check_ess_target(value) -> float:
+    """``ess_target`` must be a number in ``(0, 1]``; raises ``TypeError``/``ValueError``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"ess_target: expected a number in (0, 1], got {value!r}") from err
+    if not 0.0 < v <= 1.0:
+        raise ValueError(f"ess_target: must be in (0, 1] (a fraction of K), got {value!r}")
+    return v
+
+
+def tempered_log_weights(
+    S: jax.Array, lambda_: jax.Array, base: jax.Array | None = None
+) -> jax.Array:
+    """``-(S - min S)/lambda + b`` with non-finite entries set to ``-inf``: ``[K]``."""
+    b = jnp.zeros_like(S) if base is None else base
+    finite = jnp.isfinite(S) & jnp.isfinite(b)
+    s_min = jnp.min(jnp.where(finite, S, jnp.inf))
+    s_min = jnp.where(jnp.isfinite(s_min), s_min, 0.0)
+    d = jnp.where(finite, S - s_min, 0.0)
+    return jnp.where(finite, -d / lambda_ + jnp.where(finite, b, 0.0), -jnp.inf)
+
+
+def ess_at(S: jax.Array, lambda_: jax.Array, base: jax.Array | None = None) -> jax.Array:
+    """``ESS(softmax(-S/lambda + b))`` over the finite samples: ``[]``."""
+    w, _ = normalize(tempered_log_weights(S, lambda_, base))
+    return effective_sample_size(w)
+
+
+def solve_temperature(
+    S: jax.Array,
+    target: float,
+    base: jax.Array | None = None,
+    *,
+    iterations: int = 40,
+    bracket: tuple[float, float] = (1e-6, 1e6),
+    rtol: float = 1e-2,
+) -> TemperatureInfo:
+    """The ``lambda`` with ``ESS(softmax(-S/lambda + b)) = target * K_finite``.
+
+    Args:
+      S: sample costs ``[K]`` (non-finite entries are excluded).
+      target: ESS as a fraction of the finite samples, in ``(0, 1]``.
+      base: the ``lambda``-independent log-weight terms ``b: [K]`` (default 0).
+      iterations: bisection steps on ``log lambda`` (static). Each halves the
+        log-interval; 40 steps shrink the default 27.6-wide one below 3e-11.
+      bracket: ``(lo, hi)`` multipliers of the cost scale.
+      rtol: relative ESS tolerance for ``reached``.
+
+    Returns:
+      :class:`TemperatureInfo`. With no finite sample, ``lambda_`` is the cost scale
+      (1) and ``reached`` is false; the caller must not use the weights.
+    """
+    target = check_ess_target(target)
+    lo_f, hi_f = (float(v) for v in bracket)
+    if not 0.0 < lo_f < hi_f:
+        raise ValueError(f"bracket: expected 0 < lo < hi, got {bracket!r}")
+    b = jnp.zeros_like(S) if base is None else base
+    finite = jnp.isfinite(S) & jnp.isfinite(b)
+    n_finite = jnp.sum(finite)
+    s_min = jnp.min(jnp.where(finite, S, jnp.inf))
+    d = jnp.where(finite, S - jnp.where(jnp.isfinite(s_min), s_min, 0.0), jnp.nan)
+    med = jnp.nanmedian(d)
+    dmax = jnp.nanmax(d)
+    scale = jnp.where(med > 0, med, jnp.where(dmax > 0, dmax, 1.0))
+    scale = jnp.where(jnp.isfinite(scale), scale, 1.0).astype(S.dtype)
+    target_ess = (target * n_finite).astype(S.dtype)
+
+    log_lo0 = jnp.log(scale) + jnp.log(jnp.asarray(lo_f, S.dtype))
+    log_hi0 = jnp.log(scale) + jnp.log(jnp.asarray(hi_f, S.dtype))
+
+    def body(_, bounds):
+        log_lo, log_hi = bounds
+        mid = 0.5 * (log_lo + log_hi)
+        enough = ess_at(S, jnp.exp(mid), b) >= target_ess
+        return jnp.where(enough, log_lo, mid), jnp.where(enough, mid, log_hi)
+
+    _, log_hi = jax.lax.fori_loop(0, iterations, body, (log_lo0, log_hi0))
+    lam = jnp.exp(log_hi)
+    ess = ess_at(S, lam, b)
+    # At the bracket's lower end the target may already be exceeded (ties, K*target<=1).
+    on_target = jnp.abs(ess - target_ess) <= rtol * target_ess
+    at_lower_end = (ess >= target_ess) & (log_hi <= log_lo0 + 1e-3)
+    reached = (n_finite > 0) & (on_target | at_lower_end)
+    lam = jnp.where(n_finite > 0, lam, 1.0)
+    return TemperatureInfo(lam, ess, target_ess, (S.shape[0] - n_finite).astype(jnp.int32), reached)
