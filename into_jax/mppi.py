@@ -14,14 +14,23 @@ from into_jax.into import sampler_controller
 from into_jax.task import Task
 
 
-def mppi(task: Task, *, num_samples: int, lambda_: float, noise_sigma: Any = 0.25) -> Controller:
+def mppi(
+    task: Task,
+    *,
+    num_samples: int,
+    lambda_: float | None = None,
+    noise_sigma: Any = 0.25,
+    ess_target: float | None = None,
+) -> Controller:
     """The MPPI controller.
 
     Args:
       task: the task (its inference cost is the sample cost).
       num_samples: samples per step ``K >= 1``.
-      lambda_: temperature ``> 0``.
+      lambda_: temperature ``> 0`` (unused with ``ess_target``).
       noise_sigma: sampling covariance (scalar, ``[nu]`` or ``[nu, nu]``).
+      ess_target: if set, in ``(0, 1]``: ``lambda`` is chosen each step so that the
+        weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
     """
     return sampler_controller(
         task,
@@ -30,4 +39,5 @@ def mppi(task: Task, *, num_samples: int, lambda_: float, noise_sigma: Any = 0.2
         noise_sigma=noise_sigma,
         use_ilqg=False,
         k=0.0,
+        ess_target=ess_target,
     )

@@ -147,6 +147,8 @@ class SampleStep(NamedTuple):
       V: samples ``[K, T, nu]``. costs: inference costs ``S(V_i)``: ``[K]``.
       log_weights, weights: ``[K]``. ess: effective sample size.
       valid: some sample had a finite weight and ``U`` is finite.
+      lambda_: the temperature used (fixed, or chosen by :mod:`into_jax.temperature`).
+      num_excluded: samples with a non-finite log-weight (zero weight).
     """
 
     U: jax.Array
@@ -156,6 +158,42 @@ class SampleStep(NamedTuple):
     weights: jax.Array
     ess: jax.Array
     valid: jax.Array
+    lambda_: jax.Array
+    num_excluded: jax.Array
+
+
+def weigh(
+    S: jax.Array,
+    V: jax.Array,
+    U_m: jax.Array,
+    noise: Noise,
+    lambda_: float | None,
+    k: float | jax.Array = 0.0,
+    u_c: jax.Array | None = None,
+    precision_c: jax.Array | None = None,
+    ess_target: float | None = None,
+) -> SampleStep:
+    """Weights rolled-out samples by :func:`log_weights` and averages them.
+
+    With ``ess_target`` set, ``lambda_`` is ignored and chosen per call by
+    :func:`into_jax.temperature.solve_temperature` so that the ESS of these same
+    weights is ``ess_target`` times the number of finite samples.
+    """
+    precision = noise.precision.astype(V.dtype)
+    if ess_target is None:
+        lam = jnp.asarray(lambda_, S.dtype)
+        logw = log_weights(S, V, U_m, precision, lambda_, k, u_c, precision_c)
+    else:
+        from into_jax import temperature  # temperature imports this module
+
+        base = log_weights(jnp.zeros_like(S), V, U_m, precision, 1.0, k, u_c, precision_c)
+        lam = temperature.solve_temperature(S, ess_target, base).lambda_
+        logw = temperature.tempered_log_weights(S, lam, base)
+    w, valid = normalize(logw)
+    U = jnp.einsum("k,ktu->tu", w, V)
+    valid = valid & jnp.all(jnp.isfinite(U))
+    excluded = jnp.sum(~jnp.isfinite(logw)).astype(jnp.int32)
+    return SampleStep(U, V, S, logw, w, effective_sample_size(w), valid, lam, excluded)
 
 
 def sample_step(
@@ -165,17 +203,13 @@ def sample_step(
     U_m: jax.Array,
     noise: Noise,
     num_samples: int,
-    lambda_: float,
+    lambda_: float | None,
     k: float | jax.Array = 0.0,
     u_c: jax.Array | None = None,
     precision_c: jax.Array | None = None,
+    ess_target: float | None = None,
 ) -> SampleStep:
     """Samples around ``U_m``, rolls out, weights by :func:`log_weights`, averages."""
     V = sample_controls(key, U_m, noise, num_samples, task)
-    trajs = rollout_batch(task, x0, V)
-    S = trajs.inference_cost
-    logw = log_weights(S, V, U_m, noise.precision.astype(V.dtype), lambda_, k, u_c, precision_c)
-    w, valid = normalize(logw)
-    U = jnp.einsum("k,ktu->tu", w, V)
-    valid = valid & jnp.all(jnp.isfinite(U))
-    return SampleStep(U, V, S, logw, w, effective_sample_size(w), valid)
+    S = rollout_batch(task, x0, V).inference_cost
+    return weigh(S, V, U_m, noise, lambda_, k, u_c, precision_c, ess_target)
