@@ -1,7 +1,10 @@
 """Method registry: ``make_controller("into", task, lambda_=0.2)``.
 
 A task's ``defaults[method]`` supply the paper's hyperparameters; keyword
-overrides win.
+overrides win. :data:`PAPER_METHODS` are the paper's four (Table I); the rest are
+beyond the paper: ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``,
+:mod:`into_jax.adaptive`), ``ps`` (predictive sampling), ``cem`` and ``gradshoot``
+(first-order shooting with optax).
 """
 
 from __future__ import annotations
@@ -9,11 +12,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from into_jax.adaptive import into_adaptive
+from into_jax.cem import cem
 from into_jax.controller import Controller
+from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ilqg
 from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
+from into_jax.ps import ps
+from into_jax.task import METHODS as _TASK_METHODS
 from into_jax.task import Task
 
 METHODS: dict[str, Callable[..., Controller]] = {
@@ -21,10 +29,17 @@ METHODS: dict[str, Callable[..., Controller]] = {
     "mppi": mppi,
     "naive": naive,
     "ilqg": ilqg,
+    "into-adaptive": into_adaptive,
+    "ps": ps,
+    "cem": cem,
+    "gradshoot": gradshoot,
 }
+PAPER_METHODS: tuple[str, ...] = ("into", "mppi", "naive", "ilqg")
+assert tuple(METHODS) == _TASK_METHODS
 
 
 def names() -> list[str]:
+    """Every registered method, the paper's four first."""
     return list(METHODS)
 
 

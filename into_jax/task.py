@@ -48,7 +48,7 @@ _COLLIDABLE_TYPES = {
     mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
     mujoco.mjtGeom.mjGEOM_BOX: "box",
 }
-METHODS = ("into", "mppi", "naive", "ilqg")
+METHODS = ("into", "mppi", "naive", "ilqg", "into-adaptive", "ps", "cem", "gradshoot")
 
 
 def _no_contact_features(data: mjx.Data) -> jax.Array:

@@ -43,6 +43,13 @@ def default_config() -> dict[str, Any]:
             "mppi": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
             "naive": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
             "ilqg": dict(),
+            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
+            # lambda or k: those are automatic, the same settings on every task);
+            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
+            "into-adaptive": dict(num_samples=3, beta=1e-3),
+            "ps": dict(num_samples=3, noise_sigma=0.25),
+            "cem": dict(num_samples=3, num_elites=1, noise_sigma=0.25),
+            "gradshoot": dict(),
         },
     )
 

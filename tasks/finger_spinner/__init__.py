@@ -72,6 +72,13 @@ def default_config() -> dict[str, Any]:
             "mppi": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
             "naive": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
             "ilqg": dict(),
+            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
+            # lambda or k: those are automatic, the same settings on every task);
+            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
+            "into-adaptive": dict(num_samples=10, beta=0.25),
+            "ps": dict(num_samples=30, noise_sigma=0.25),
+            "cem": dict(num_samples=30, num_elites=3, noise_sigma=0.25),
+            "gradshoot": dict(),
         },
     )
 

@@ -70,6 +70,13 @@ def default_config() -> dict[str, Any]:
             "mppi": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
             "naive": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
             "ilqg": dict(),
+            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
+            # lambda or k: those are automatic, the same settings on every task);
+            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
+            "into-adaptive": dict(num_samples=50, beta=20.0),
+            "ps": dict(num_samples=100, noise_sigma=0.25),
+            "cem": dict(num_samples=100, num_elites=10, noise_sigma=0.25),
+            "gradshoot": dict(),
         },
     )
 
