@@ -83,6 +83,16 @@ def reverse_mode_task(task: Task, solver_iterations: int | None = 1) -> Task:
     return out
 
 
+def make_value_and_grad(task: Task, grad_solver_iterations: int | None = 1):
+    """``(x [nx], U [T, nu]) -> (J, dJ/dU [T, nu])``, reverse mode through the rollout.
+
+    ``J`` is the smooth cost of :func:`into_jax.rollout.rollout` on
+    :func:`reverse_mode_task` ``(task, grad_solver_iterations)``.
+    """
+    plan_task = reverse_mode_task(task, grad_solver_iterations)
+    return jax.value_and_grad(lambda x, U: rollout(plan_task, x, U).smooth_cost, argnums=1)
+
+
 def gradshoot(
     task: Task,
     *,
@@ -112,7 +122,7 @@ def gradshoot(
         raise TypeError(
             f"optimizer: expected an optax.GradientTransformation, got {type(optimizer).__name__}"
         )
-    plan_task = reverse_mode_task(task, grad_solver_iterations)
+    value_and_grad = make_value_and_grad(task, grad_solver_iterations)
     shape = (task.horizon, task.nu)
 
     def init(U0: Any = None) -> GradShootState:
@@ -129,11 +139,10 @@ def gradshoot(
         task.check_plan(state.U, "state.U")
         U0 = state.U.astype(x.dtype)
         opt_state = jax.tree.map(lambda a: a.astype(x.dtype) if _is_plan(a) else a, state.opt_state)
-        value_and_grad = jax.value_and_grad(lambda U: rollout(plan_task, x, U).smooth_cost)
 
         def update(carry, _):
             U, opt_state, bad = carry
-            J, g = value_and_grad(U)
+            J, g = value_and_grad(x, U)
             ok = jnp.all(jnp.isfinite(g))
             g = jnp.where(ok, g, 0.0)
             upd, opt_new = optimizer.update(g, opt_state, U)

@@ -6,6 +6,7 @@ import pytest
 
 import into_jax
 import tasks
+from into_jax.methods import PAPER_METHODS
 
 GOOD = """
 <mujoco model="slider">
@@ -74,9 +75,12 @@ def test_custom_task_accepts_a_loaded_model_and_file(tmp_path):
 
 
 @pytest.mark.parametrize("name", tasks.names())
-@pytest.mark.parametrize("method", into_jax.method_names())
+@pytest.mark.parametrize("method", PAPER_METHODS)
 def test_every_controller_runs_every_task(name, method):
-    """A few jitted MPC steps: finite controls of the right shape (small settings)."""
+    """A few jitted MPC steps: finite controls of the right shape (small settings).
+
+    The paper's four methods only: each pair is an MJX compile on a 2-core CI box.
+    The methods beyond the paper run on a contact task in tests/test_baselines.py."""
     task = tasks.get(name, horizon=5)
     over = {} if method == "ilqg" else dict(num_samples=2)
     ctrl = into_jax.make_controller(method, task, **over)

@@ -1,0 +1,144 @@
+"""Beyond the paper: ps, cem, gradshoot and into-adaptive.
+
+* gradshoot's reverse-mode gradient against central finite differences (x64);
+* each new method swings the cartpole up from hanging down, 3 seeds vmapped in one
+  compiled program per method (test-only settings where the defaults do not: see
+  ``CONFIGS`` and the README);
+* each new method runs jitted MPC steps on a contact task (finger spinner);
+* validation errors name the argument.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import into_jax
+import tasks
+from into_jax import gradshoot
+from tasks import cartpole
+
+NEW_METHODS = ("into-adaptive", "ps", "cem", "gradshoot")
+SEEDS = (0, 1, 2)
+# Test-only settings (the defaults' cartpole results are in the README):
+CONFIGS = {
+    "ps": dict(num_samples=64, noise_sigma=0.04),
+    "cem": dict(num_samples=64, num_elites=8),
+    "gradshoot": dict(),
+    "into-adaptive": dict(sample_around="ilqg", noise_sigma=0.01),
+}
+# Episode budgets (control steps): a margin over the slowest seed measured.
+BUDGETS = {"ps": 1500, "cem": 1500, "gradshoot": 1500, "into-adaptive": 1500}
+
+
+def test_gradshoot_gradient_matches_finite_differences_x64():
+    with jax.enable_x64(True):
+        task = cartpole.make(horizon=5)
+        vg = jax.jit(gradshoot.make_value_and_grad(task))
+        x0 = jnp.asarray([0.1, 2.5, -0.3, 0.7], jnp.float64)
+        U = jnp.asarray(np.random.default_rng(0).uniform(-0.8, 0.8, (5, 1)), jnp.float64)
+        J, g = vg(x0, U)
+        assert g.dtype == jnp.float64 and g.shape == (5, 1)
+        h = 1e-6
+        E = h * jnp.eye(5).reshape(5, 5, 1)
+        J_of = jax.jit(jax.vmap(lambda U: vg(x0, U)[0]))
+        fd = (J_of(U + E) - J_of(U - E)) / (2 * h)
+    np.testing.assert_allclose(np.asarray(g)[:, 0], np.asarray(fd), rtol=1e-6, atol=1e-6)
+    assert float(jnp.max(jnp.abs(g))) > 1.0  # a non-trivial gradient
+
+
+def test_reverse_mode_task_lowers_solver_iterations_only_where_needed():
+    cp = tasks.get("cartpole", horizon=3)  # constraints disabled: unchanged
+    assert gradshoot.reverse_mode_task(cp) is cp
+    finger = tasks.get("finger_spinner", horizon=3)
+    assert finger.mj_model.opt.iterations == 4
+    plan = gradshoot.reverse_mode_task(finger)
+    assert plan is not finger and plan.mj_model.opt.iterations == 1
+    assert finger.mj_model.opt.iterations == 4  # the plant's model is untouched
+    assert gradshoot.reverse_mode_task(finger, None) is finger
+
+
+@pytest.fixture(scope="module")
+def task():
+    return tasks.get("cartpole")
+
+
+@pytest.mark.parametrize("method", NEW_METHODS)
+def test_swing_up_within_budget(task, method):
+    controller = into_jax.make_controller(method, task, **CONFIGS[method])
+    x0s, keys = into_jax.seed_inputs(task, jnp.asarray(SEEDS))
+    budget = BUDGETS[method]
+    episodes = jax.jit(lambda x0s, keys: into_jax.run_episodes(task, controller, x0s, keys, budget))
+    r = episodes(x0s, keys)
+    print(method, "costs", np.asarray(r.total_cost), "steps", np.asarray(r.steps))
+    assert bool(jnp.all(r.success)), (method, r.steps)
+    assert int(jnp.sum(r.guard_steps)) == 0
+    assert bool(jnp.all(jnp.isfinite(r.U))) and bool(jnp.all(jnp.abs(r.U) <= 1.0 + 1e-6))
+    final = r.X[jnp.arange(3), r.steps]
+    angle = np.arctan2(np.sin(final[:, 1]), np.cos(final[:, 1]))
+    assert np.all(np.abs(angle) < 0.2)
+
+
+def test_new_methods_step_on_a_contact_task():
+    """ps, cem, gradshoot: two jitted MPC steps on the finger spinner (small settings).
+
+    into-adaptive is traced only (its iLQG compile on a contact task is the costly
+    one, and the InTO machinery is compiled on every task by test_task_api)."""
+    task = tasks.get("finger_spinner", horizon=4)
+    small = {
+        "ps": dict(num_samples=2),
+        "cem": dict(num_samples=3, num_elites=2),
+        "gradshoot": dict(steps=1),
+        "into-adaptive": dict(num_samples=2),
+    }
+    for method in NEW_METHODS:
+        ctrl = into_jax.make_controller(method, task, **small[method])
+        state, x = ctrl.init(), task.x0
+        if method == "into-adaptive":
+            u, state, info = jax.eval_shape(ctrl.step, state, x, jax.random.PRNGKey(0))
+            assert u.shape == (task.nu,) and info.k.shape == () and info.lambda_.shape == ()
+            continue
+        step = into_jax.make_mpc_step(task, ctrl)
+        for i in range(2):
+            u, state, info, x = step(state, x, jax.random.PRNGKey(i))
+            assert u.shape == (task.nu,) and state.U.shape == (4, task.nu)
+            assert bool(jnp.all(jnp.isfinite(u))) and bool(jnp.all(jnp.isfinite(x)))
+            assert bool(jnp.all(u >= task.u_lower)) and bool(jnp.all(u <= task.u_upper))
+        assert not bool(into_jax.mpc.guard_fired(info)), method
+        assert step._cache_size() == 1
+
+
+@pytest.mark.parametrize(
+    "method, kwargs, match",
+    [
+        ("into-adaptive", dict(ess_target=0.0), r"ess_target: must be in \(0, 1\]"),
+        ("into-adaptive", dict(ess_target=1.5), r"ess_target: must be in \(0, 1\]"),
+        ("into-adaptive", dict(k_min=2.0), r"k_min: must be in \[0, 1\]"),
+        ("into-adaptive", dict(k_max=0.2, k_min=0.5), "k_min: must be <= k"),
+        ("into-adaptive", dict(beta_max_factor=0.5), "beta_max_factor: must be >= 1"),
+        ("into", dict(ess_target=-1.0), "ess_target"),
+        ("mppi", dict(ess_target=2.0), "ess_target"),
+        ("ps", dict(num_samples=0), "num_samples"),
+        ("cem", dict(num_elites=65, num_samples=64), "num_elites: must be <= num_samples"),
+        ("cem", dict(num_elites=0), "num_elites"),
+        ("cem", dict(num_samples=1), "num_samples"),
+        ("cem", dict(min_std=0.9), r"min_std: must be <= sqrt\(noise_sigma\)"),
+        ("cem", dict(alpha=1.0), r"alpha: must be in \[0, 1\)"),
+        ("cem", dict(noise_sigma=-0.1), "noise_sigma"),
+        ("gradshoot", dict(learning_rate=0.0), "learning_rate"),
+        ("gradshoot", dict(steps=0), "steps"),
+        ("gradshoot", dict(grad_solver_iterations=0), "grad_solver_iterations"),
+    ],
+)
+def test_bad_hyperparameters_are_named(method, kwargs, match):
+    task = tasks.get("cartpole", horizon=4)
+    with pytest.raises(ValueError, match=match):
+        into_jax.make_controller(method, task, **kwargs)
+
+
+def test_bad_types_are_named():
+    task = tasks.get("cartpole", horizon=4)
+    with pytest.raises(TypeError, match="optimizer"):
+        into_jax.make_controller("gradshoot", task, optimizer="adam")
+    with pytest.raises(TypeError, match="ess_target"):
+        into_jax.make_controller("into-adaptive", task, ess_target="half")
