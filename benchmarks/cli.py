@@ -4,6 +4,7 @@ Subcommands::
 
     into-bench quick  [--out DIR] [--tasks T1,T2] [--seeds N]
     into-bench run    --tasks T1,T2|all --methods into,mppi,naive,ilqg|all --seeds N
+                      (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]
     into-bench table  DIR [--out FILE.md]
@@ -596,7 +597,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR")
     p.add_argument("--tasks", required=True, help="T1,T2 or all")
-    p.add_argument("--methods", default="all", help="into,mppi,naive,ilqg or all")
+    p.add_argument(
+        "--methods",
+        default="all",
+        help="comma-separated, e.g. into,mppi,naive,ilqg,into-adaptive,ps,cem,gradshoot; "
+        "or all (every registered method)",
+    )
     p.add_argument("--out", required=True)
     _common_run_args(p, seeds_default=None)
 
@@ -669,7 +675,7 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
 
     Values are JSON (``json.loads``); a bare identifier (``schur``) is taken as a string.
     """
-    m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(.*)\])?", spec)
+    m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
     if not m:
         parser.error(f"--methods: cannot parse {spec!r}; expected NAME or NAME[key=value,...]")
     name, body = m.group(1), m.group(2)
@@ -790,8 +796,9 @@ def cmd_quick(parser, args, argv) -> int:
     import jax
 
     from benchmarks import report
+    from into_jax.methods import PAPER_METHODS
 
-    args.methods = "all"
+    args.methods = ",".join(PAPER_METHODS)  # quick stays the paper's four (CPU minutes)
     args.device = jax.devices("cpu")[0]
     args.label = args.label or "cpu"
     records = _prepare_run(parser, args, argv, _standard_pairs(parser, args))

@@ -22,8 +22,19 @@ TASK_TITLES = {
     "push_object": "Push Object",
     "obstacle_avoidance": "Obstacle Avoidance",
 }
-METHOD_ORDER = ("into", "mppi", "naive", "ilqg")
-METHOD_TITLES = {"into": "Ours (InTO)", "mppi": "MPPI", "naive": "Naive", "ilqg": "iLQG"}
+METHOD_ORDER = ("into", "mppi", "naive", "ilqg")  # the paper's Table I columns
+# Beyond the paper: rows of the per-method table only (no paper figures to compare).
+EXTRA_METHOD_ORDER = ("into-adaptive", "ps", "cem", "gradshoot")
+METHOD_TITLES = {
+    "into": "Ours (InTO)",
+    "mppi": "MPPI",
+    "naive": "Naive",
+    "ilqg": "iLQG",
+    "into-adaptive": "InTO-adaptive",
+    "ps": "Predictive sampling",
+    "cem": "CEM",
+    "gradshoot": "Gradient shooting",
+}
 CONTACT_TASKS = ("finger_spinner", "push_object", "obstacle_avoidance")
 
 # The paper's own Table I (cost, % success, time in s); None where it says N/A.
@@ -121,7 +132,8 @@ def _order(keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
         task, label = key
         t = TASK_ORDER.index(task) if task in TASK_ORDER else len(TASK_ORDER)
         base = label.split("[")[0]
-        m = METHOD_ORDER.index(base) if base in METHOD_ORDER else len(METHOD_ORDER)
+        order = METHOD_ORDER + EXTRA_METHOD_ORDER
+        m = order.index(base) if base in order else len(order)
         return (t, task, m, "[" in label, label)
 
     return sorted(keys, key=rank)
