@@ -311,3 +311,36 @@ def test_video_frame_count(tmp_path, capsys):
         frames = [frame for frame in reader]
     assert len(frames) == expected
     assert frames[0].shape == (48, 64, 3)
+
+
+def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
+    """``--methods all`` pairs every registered method (nothing is run here); the
+    table lists the new methods in the per-method table, not in Table I's columns."""
+    from into_jax import methods
+
+    parser = cli.build_parser()
+    args = parser.parse_args(
+        ["run", "--tasks", "cartpole", "--methods", "all", "--out", "x", "--seeds", "1"]
+    )
+    import tasks as task_registry
+
+    pairs = cli._standard_pairs(parser, args)(task_registry, methods, {}, {})
+    assert [p.method for p in pairs] == [
+        "into",
+        "mppi",
+        "naive",
+        "ilqg",
+        "into-adaptive",
+        "ps",
+        "cem",
+        "gradshoot",
+    ]
+    name, over = cli.parse_method_spec(parser, "into-adaptive[ess_target=0.3]", methods.names())
+    assert (name, over) == ("into-adaptive", {"ess_target": 0.3})
+    _, method_over = cli.parse_sets(parser, ["into-adaptive.k_min=0.1"], methods.names())
+    assert method_over == {"into-adaptive": {"k_min": 0.1}}
+    recs = [r for r in _records(DATA) if r["method"] == "into"]
+    extra = [dict(r, method="ps", label="ps") for r in recs]
+    text = report.markdown_table(recs + extra)
+    table_i, per_method = text.split("\n\n")[:2]
+    assert "Predictive sampling" not in table_i and "| ps |" in per_method
