@@ -32,17 +32,21 @@ BUDGETS = {"ps": 1500, "cem": 1500, "gradshoot": 1500, "into-adaptive": 1500}
 
 
 def test_gradshoot_gradient_matches_finite_differences_x64():
+    h = 1e-6
     with jax.enable_x64(True):
         task = cartpole.make(horizon=5)
-        vg = jax.jit(gradshoot.make_value_and_grad(task))
+        vg = gradshoot.make_value_and_grad(task)
         x0 = jnp.asarray([0.1, 2.5, -0.3, 0.7], jnp.float64)
         U = jnp.asarray(np.random.default_rng(0).uniform(-0.8, 0.8, (5, 1)), jnp.float64)
-        J, g = vg(x0, U)
+        E = h * jnp.eye(5, dtype=jnp.float64).reshape(5, 5, 1)
+
+        @jax.jit
+        def both(U):  # one compiled program: reverse mode and the perturbed costs
+            J_of = jax.vmap(lambda V: into_jax.rollout.rollout(task, x0, V).smooth_cost)
+            return vg(x0, U)[1], (J_of(U + E) - J_of(U - E)) / (2 * h)
+
+        g, fd = both(U)
         assert g.dtype == jnp.float64 and g.shape == (5, 1)
-        h = 1e-6
-        E = h * jnp.eye(5).reshape(5, 5, 1)
-        J_of = jax.jit(jax.vmap(lambda U: vg(x0, U)[0]))
-        fd = (J_of(U + E) - J_of(U - E)) / (2 * h)
     np.testing.assert_allclose(np.asarray(g)[:, 0], np.asarray(fd), rtol=1e-6, atol=1e-6)
     assert float(jnp.max(jnp.abs(g))) > 1.0  # a non-trivial gradient
 
