@@ -100,3 +100,39 @@ def test_bad_target_raises(bad):
         temperature.solve_temperature(jnp.ones(4), bad)
     with pytest.raises(TypeError, match="ess_target"):
         temperature.solve_temperature(jnp.ones(4), "half")
+
+
+# The agreement rule for k and beta (into_jax/adaptive.py), pure JAX too.
+def test_agreement_rule_trusts_ilqg_when_it_beats_the_samples():
+    from into_jax.adaptive import agreement_mixing
+
+    S = jnp.array([10.0, 12.0, 14.0, 20.0, 30.0])  # best 10, median 14: spread 4
+    m = agreement_mixing(S, jnp.asarray(9.0))
+    assert float(m.k) == 1.0 and float(m.beta_factor) == 1.0 and float(m.advantage) == 0.0
+    m = agreement_mixing(S, jnp.asarray(14.0))  # iLQG only as good as the median: a = 1
+    assert float(m.advantage) == pytest.approx(1.0)
+    assert float(m.k) == pytest.approx(np.exp(-1.0)) and float(m.beta_factor) == pytest.approx(np.e)
+    m = agreement_mixing(S, jnp.asarray(1e9), k_min=0.2, beta_max_factor=50.0)
+    assert float(m.k) == pytest.approx(0.2) and float(m.beta_factor) == 50.0
+    m = agreement_mixing(S, jnp.asarray(14.0), adapt_beta=False)
+    assert float(m.beta_factor) == 1.0
+    # Scale free: the same decision for costs x 1e4.
+    m2 = agreement_mixing(1e4 * S, jnp.asarray(14.0e4))
+    assert float(m2.k) == pytest.approx(np.exp(-1.0), rel=1e-5)
+
+
+def test_agreement_rule_degenerate_costs_stay_finite():
+    from into_jax.adaptive import agreement_mixing
+
+    f = jax.jit(agreement_mixing)
+    for S, S_c in (
+        (jnp.full((4,), 3.0), jnp.asarray(3.0)),  # all equal
+        (jnp.array([1.0, jnp.nan, 2.0, jnp.inf]), jnp.asarray(1.5)),  # NaN excluded
+        (jnp.full((4,), jnp.nan), jnp.asarray(1.0)),  # nothing finite: trust iLQG
+        (jnp.array([1.0, 2.0, 3.0]), jnp.asarray(jnp.nan)),  # iLQG's plan diverged
+    ):
+        m = f(S, S_c)
+        assert all(bool(jnp.isfinite(v)) for v in m[:3]), (S, S_c, m)
+        assert 0.0 <= float(m.k) <= 1.0 and float(m.beta_factor) >= 1.0
+    assert float(f(jnp.full((4,), jnp.nan), jnp.asarray(1.0)).k) == 1.0
+    assert float(f(jnp.array([1.0, 2.0, 3.0]), jnp.asarray(jnp.nan)).k) == 0.0
