@@ -9,8 +9,11 @@ Public API::
     result = episode(task.x0, jax.random.PRNGKey(0))
 """
 
-from into_jax import derivatives, dynamics, ilqg, lqr, mpc, rollout, sampler
+from into_jax import adaptive, derivatives, dynamics, ilqg, lqr, mpc, rollout, sampler, temperature
+from into_jax.adaptive import into_adaptive
+from into_jax.cem import cem
 from into_jax.controller import Controller, PlanState, shift_plan
+from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
 from into_jax.into import SamplerInfo, into, sampler_controller
@@ -19,6 +22,7 @@ from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
 from into_jax.mppi import mppi
 from into_jax.naive import naive
+from into_jax.ps import ps
 from into_jax.rollout import Trajectory
 from into_jax.task import Task, make_task
 
@@ -30,11 +34,15 @@ __all__ = [
     "SamplerInfo",
     "Task",
     "Trajectory",
+    "adaptive",
+    "cem",
     "derivatives",
     "dynamics",
+    "gradshoot",
     "ilqg",
     "ilqg_controller",
     "into",
+    "into_adaptive",
     "lqr",
     "make_controller",
     "make_mpc_step",
@@ -43,6 +51,7 @@ __all__ = [
     "mpc",
     "mppi",
     "naive",
+    "ps",
     "rollout",
     "run_episode",
     "run_episodes",
@@ -50,5 +59,6 @@ __all__ = [
     "sampler_controller",
     "seed_inputs",
     "shift_plan",
+    "temperature",
 ]
 __version__ = "0.1.0"

@@ -15,27 +15,29 @@ import pytest
 
 import into_jax
 import tasks
-from into_jax import gradshoot
+from into_jax.gradshoot import make_value_and_grad, reverse_mode_task
 from tasks import cartpole
 
 NEW_METHODS = ("into-adaptive", "ps", "cem", "gradshoot")
 SEEDS = (0, 1, 2)
-# Test-only settings (the defaults' cartpole results are in the README):
+# Test-only settings (the defaults' cartpole results are in the README). Measured here
+# (3 seeds, CPU): ps swings up in 389-400 steps, cem in 380-390 (std pinned at
+# sqrt(0.04) = 0.2: min_std = max_std; with min_std 0.1 it took 666-1395 steps).
 CONFIGS = {
     "ps": dict(num_samples=64, noise_sigma=0.04),
-    "cem": dict(num_samples=64, num_elites=8),
+    "cem": dict(num_samples=64, num_elites=4, noise_sigma=0.04, min_std=0.2),
     "gradshoot": dict(),
     "into-adaptive": dict(sample_around="ilqg", noise_sigma=0.01),
 }
 # Episode budgets (control steps): a margin over the slowest seed measured.
-BUDGETS = {"ps": 1500, "cem": 1500, "gradshoot": 1500, "into-adaptive": 1500}
+BUDGETS = {"ps": 500, "cem": 500, "gradshoot": 1500, "into-adaptive": 1500}
 
 
 def test_gradshoot_gradient_matches_finite_differences_x64():
     h = 1e-6
     with jax.enable_x64(True):
         task = cartpole.make(horizon=5)
-        vg = gradshoot.make_value_and_grad(task)
+        vg = make_value_and_grad(task)
         x0 = jnp.asarray([0.1, 2.5, -0.3, 0.7], jnp.float64)
         U = jnp.asarray(np.random.default_rng(0).uniform(-0.8, 0.8, (5, 1)), jnp.float64)
         E = h * jnp.eye(5, dtype=jnp.float64).reshape(5, 5, 1)
@@ -53,13 +55,13 @@ def test_gradshoot_gradient_matches_finite_differences_x64():
 
 def test_reverse_mode_task_lowers_solver_iterations_only_where_needed():
     cp = tasks.get("cartpole", horizon=3)  # constraints disabled: unchanged
-    assert gradshoot.reverse_mode_task(cp) is cp
+    assert reverse_mode_task(cp) is cp
     finger = tasks.get("finger_spinner", horizon=3)
     assert finger.mj_model.opt.iterations == 4
-    plan = gradshoot.reverse_mode_task(finger)
+    plan = reverse_mode_task(finger)
     assert plan is not finger and plan.mj_model.opt.iterations == 1
     assert finger.mj_model.opt.iterations == 4  # the plant's model is untouched
-    assert gradshoot.reverse_mode_task(finger, None) is finger
+    assert reverse_mode_task(finger, None) is finger
 
 
 @pytest.fixture(scope="module")
