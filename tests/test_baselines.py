@@ -22,15 +22,18 @@ NEW_METHODS = ("into-adaptive", "ps", "cem", "gradshoot")
 SEEDS = (0, 1, 2)
 # Test-only settings (the defaults' cartpole results are in the README). Measured here
 # (3 seeds, CPU): ps swings up in 389-400 steps, cem in 380-390 (std pinned at
-# sqrt(0.04) = 0.2: min_std = max_std; with min_std 0.1 it took 666-1395 steps).
+# sqrt(0.04) = 0.2: min_std = max_std; with min_std 0.1 it took 666-1395 steps);
+# gradshoot at its defaults (5 Adam steps of 0.05) swings up in 453-467 steps, but
+# reverse mode through RK4 is the costliest program here, so the test runs 2 steps
+# of 0.1 (382-387 steps).
 CONFIGS = {
     "ps": dict(num_samples=64, noise_sigma=0.04),
     "cem": dict(num_samples=64, num_elites=4, noise_sigma=0.04, min_std=0.2),
-    "gradshoot": dict(),
+    "gradshoot": dict(steps=2, learning_rate=0.1),
     "into-adaptive": dict(sample_around="ilqg", noise_sigma=0.01),
 }
 # Episode budgets (control steps): a margin over the slowest seed measured.
-BUDGETS = {"ps": 500, "cem": 500, "gradshoot": 1500, "into-adaptive": 1500}
+BUDGETS = {"ps": 500, "cem": 500, "gradshoot": 600, "into-adaptive": 1500}
 
 
 def test_gradshoot_gradient_matches_finite_differences_x64():
