@@ -25,7 +25,9 @@ SEEDS = (0, 1, 2)
 # sqrt(0.04) = 0.2: min_std = max_std; with min_std 0.1 it took 666-1395 steps);
 # gradshoot at its defaults (5 Adam steps of 0.05) swings up in 453-467 steps, but
 # reverse mode through RK4 is the costliest program here, so the test runs 2 steps
-# of 0.1 (382-387 steps).
+# of 0.1 (382-387 steps); into-adaptive at the defaults (K = 3, Sigma = 0.25 I around
+# the previous plan) does not swing up, like into; around u_iLQG with Sigma = 0.01 I,
+# the settings tests/test_closed_loop.py gives into, it does in 441-460 steps.
 CONFIGS = {
     "ps": dict(num_samples=64, noise_sigma=0.04),
     "cem": dict(num_samples=64, num_elites=4, noise_sigma=0.04, min_std=0.2),
@@ -33,7 +35,7 @@ CONFIGS = {
     "into-adaptive": dict(sample_around="ilqg", noise_sigma=0.01),
 }
 # Episode budgets (control steps): a margin over the slowest seed measured.
-BUDGETS = {"ps": 500, "cem": 500, "gradshoot": 600, "into-adaptive": 1500}
+BUDGETS = {"ps": 500, "cem": 500, "gradshoot": 600, "into-adaptive": 600}
 
 
 def test_gradshoot_gradient_matches_finite_differences_x64():
