@@ -147,8 +147,9 @@ def cem(
         keys = jax.random.split(key, iterations)
         carry, _ = jax.lax.scan(lambda c, k: (round_(x, c, k), None), carry, keys)
         U_new, std_new, S, elite_cost, excluded, bad = carry
-        bad = bad | ~jnp.all(jnp.isfinite(U_new))
-        U_new = jnp.where(bad & ~jnp.all(jnp.isfinite(U_new)), U, U_new)
+        finite = jnp.all(jnp.isfinite(U_new)) & jnp.all(jnp.isfinite(std_new))
+        bad = bad | ~finite
+        U_new, std_new = jnp.where(finite, U_new, U), jnp.where(finite, std_new, std)
         info = CEMInfo(S, elite_cost, jnp.mean(std_new), excluded, bad)
         std_next = jnp.concatenate([std_new[1:], max_std.astype(x.dtype)[None]], axis=0)
         return U_new[0], CEMState(shift_plan(U_new), std_next), info
