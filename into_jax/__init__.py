@@ -10,6 +10,7 @@ Public API::
 """
 
 from into_jax import (
+    adaptive,
     derivatives,
     dynamics,
     ilqg,
@@ -20,9 +21,14 @@ from into_jax import (
     render,
     rollout,
     sampler,
+    sharding,
+    temperature,
 )
+from into_jax.adaptive import into_adaptive
 from into_jax.cache import enable_compilation_cache
+from into_jax.cem import cem
 from into_jax.controller import Controller, PlanState, shift_plan
+from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
 from into_jax.inspection import Reweighted, StepSamples, inspect_step, reweight
@@ -32,8 +38,10 @@ from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
 from into_jax.mppi import mppi
 from into_jax.naive import naive
+from into_jax.ps import ps
 from into_jax.render import render_frames
 from into_jax.rollout import Trajectory
+from into_jax.sharding import run_episodes_sharded
 from into_jax.task import Task, make_task
 
 __all__ = [
@@ -46,15 +54,19 @@ __all__ = [
     "StepSamples",
     "Task",
     "Trajectory",
+    "adaptive",
+    "cem",
     "derivatives",
     "dynamics",
     "enable_compilation_cache",
+    "gradshoot",
     "hyperparameters",
     "ilqg",
     "ilqg_controller",
     "inspect_step",
     "inspection",
     "into",
+    "into_adaptive",
     "lqr",
     "make_controller",
     "make_mpc_step",
@@ -64,15 +76,19 @@ __all__ = [
     "mppi",
     "naive",
     "plotting",
+    "ps",
     "render",
     "render_frames",
     "reweight",
     "rollout",
     "run_episode",
     "run_episodes",
+    "run_episodes_sharded",
     "sampler",
     "sampler_controller",
     "seed_inputs",
+    "sharding",
     "shift_plan",
+    "temperature",
 ]
 __version__ = "0.1.0"
