@@ -140,9 +140,7 @@ def _safe_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
 
 
-def solve(
-    task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = None
-) -> ILQGResult:
+def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = None) -> ILQGResult:
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
     Args:

@@ -147,7 +147,14 @@ def run_episode(
     idx = jnp.arange(N + 1)
     X = jnp.where((idx <= c["t"])[:, None], c["X"], c["x"])
     return EpisodeResult(
-        X, c["U"], c["costs"], c["total"], c["done"], c["failed"], c["t"], c["guards"],
+        X,
+        c["U"],
+        c["costs"],
+        c["total"],
+        c["done"],
+        c["failed"],
+        c["t"],
+        c["guards"],
         c["broken"],
     )
 

@@ -361,4 +361,3 @@ def quadratic_form(goal: jax.Array, weight: jax.Array) -> TerminalCost:
         return e @ weight.astype(x.dtype) @ e
 
     return cost
-

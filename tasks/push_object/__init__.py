@@ -82,8 +82,6 @@ def default_config() -> dict[str, Any]:
     )
 
 
-
-
 state_error = quadratic_form(GOAL, Q)
 terminal_cost = quadratic_form(GOAL, Q_T)
 
