@@ -146,18 +146,15 @@ def inspect_step(
             u_c, precision_c = result.U, hessian_c / beta
         U_m = result.U if around == "ilqg" else U_prev
         backup = result.U
-    # sampler.sample_step, with the rollouts kept.
-    num_samples, lambda_ = int(s["num_samples"]), float(s["lambda_"])
-    V = sampler.sample_controls(key, U_m, noise, num_samples, task)
+    # sampler.sample_step, with the rollouts kept; the weighting is the sampler's own.
+    V = sampler.sample_controls(key, U_m, noise, int(s["num_samples"]), task)
     trajs = rollout_batch(task, x, V)
     S = trajs.inference_cost
-    logw = sampler.log_weights(
-        S, V, U_m, noise.precision.astype(V.dtype), lambda_, k_eff, u_c, precision_c
+    out = sampler.weigh(
+        S, V, U_m, noise, s.get("lambda_"), k_eff, u_c, precision_c, s.get("ess_target")
     )
-    w, valid = sampler.normalize(logw)
-    U_mean = jnp.einsum("k,ktu->tu", w, V)
-    valid = valid & jnp.all(jnp.isfinite(U_mean))
-    plan = jnp.where(valid, U_mean, backup)
+    w, U_mean = out.weights, out.U
+    plan = jnp.where(out.valid, U_mean, backup)
     plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
     dtype = x.dtype
     return StepSamples(
@@ -167,9 +164,9 @@ def inspect_step(
         V=V,
         X=trajs.X,
         costs=S,
-        log_weights=logw,
+        log_weights=out.log_weights,
         weights=w,
-        ess=sampler.effective_sample_size(w),
+        ess=out.ess,
         U=U_mean,
         plan=plan,
         u=plan[0],
@@ -178,7 +175,7 @@ def inspect_step(
         hessian_c=hessian_c,
         ilqg_valid=valid_c,
         noise_precision=noise.precision.astype(dtype),
-        lambda_=jnp.asarray(lambda_, dtype),
+        lambda_=out.lambda_.astype(dtype),
         k=jnp.asarray(k_eff, dtype),
         beta=jnp.asarray(beta, dtype),
     )
