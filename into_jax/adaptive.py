@@ -69,6 +69,9 @@ class MixingInfo(NamedTuple):
 
 
 def check_unit(name: str, value: Any) -> float:
+    """A number in ``[0, 1]``, as a float; a traced value (inside ``jit``) passes as is."""
+    if isinstance(value, jax.core.Tracer):
+        return value
     try:
         v = float(value)
     except (TypeError, ValueError) as err:

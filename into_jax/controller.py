@@ -28,10 +28,16 @@ class PlanState(NamedTuple):
 
 
 class Controller(NamedTuple):
-    """``init(U0=None) -> state`` and ``step(state, x, key) -> (u, state, info)``."""
+    """``init(U0=None) -> state`` and ``step(state, x, key) -> (u, state, info)``.
+
+    ``explain(state, x, key)``, where a controller has one (the sampling
+    controllers), computes the same step and returns everything on the way
+    (:class:`into_jax.into.StepSamples`): ``step`` is a view of it.
+    """
 
     init: Callable[..., Any]
     step: Callable[[Any, jax.Array, jax.Array], tuple[jax.Array, Any, Any]]
+    explain: Callable[[Any, jax.Array, jax.Array], Any] | None = None
 
 
 def shift_plan(U: jax.Array) -> jax.Array:
@@ -51,7 +57,14 @@ def make_init(task: Task) -> Callable[..., PlanState]:
     return init
 
 
+def _traced(value: Any) -> bool:
+    return isinstance(value, jax.core.Tracer)
+
+
 def check_positive(name: str, value: Any) -> float:
+    """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is."""
+    if _traced(value):
+        return value
     try:
         v = float(value)
     except (TypeError, ValueError) as err:

@@ -61,6 +61,9 @@ class SamplerInfo(NamedTuple):
       num_excluded: samples with a non-finite cost or weight (given zero weight).
       k: the mixing used this step (0 where iLQG was unusable).
       beta_factor: ``beta / beta_0`` used this step (1 unless ``mixing="agreement"``).
+      diagnostics: :class:`~into_jax.sampler.WeightDiagnostics`: whether the weights
+        were greedy (the cheapest sample won) and the spread of ``S/lambda`` against
+        the spread of the KL terms.
     """
 
     weights: jax.Array
@@ -73,6 +76,58 @@ class SamplerInfo(NamedTuple):
     num_excluded: jax.Array
     k: jax.Array
     beta_factor: jax.Array
+    diagnostics: sampler.WeightDiagnostics
+
+
+class StepSamples(NamedTuple):
+    """One sampler step, opened up (shapes for ``K`` samples, horizon ``T``).
+
+    What :attr:`Controller.explain <into_jax.controller.Controller>` of a sampling
+    controller returns; its ``step`` returns ``(u, PlanState(next_U), info)`` of it.
+
+    Attributes:
+      x: the state planned from ``[nx]``. U_prev: the plan before the step ``[T, nu]``.
+      U_m: the sampling mean ``[T, nu]`` (previous plan or ``u_iLQG``).
+      V: the sampled controls ``[K, T, nu]`` (clipped: what the plant receives; the
+        zero-noise candidates first, where enabled).
+      X: the sampled state trajectories ``[K, T+1, nx]``.
+      costs: inference costs ``S(V_i)`` ``[K]``.
+      log_weights, weights: ``[K]``; ess: effective sample size ``1 / sum w^2``.
+      U: the weighted mean ``sum_i w_i V_i`` ``[T, nu]``.
+      plan: the plan the controller returns (``U``, or its fallback) ``[T, nu]``;
+        u: the control applied, ``plan[0]``; next_U: ``plan`` shifted (the next warm start).
+      ilqg: iLQG's :class:`~into_jax.ilqg.ILQGResult` (``None`` without iLQG).
+      hessian_c: the iLQG precision at ``beta = 1``: ``Quu`` (or its Schur
+        complement), symmetrised ``[T, nu, nu]``; ``Sigma_c = beta * inv(hessian_c)``
+        (divided by ``beta_factor`` under ``mixing="agreement"``). Zeros without iLQG.
+      ilqg_valid: ``hessian_c`` is positive definite and iLQG's backward pass succeeded.
+      noise_precision: ``Sigma^-1`` ``[nu, nu]``.
+      lambda_, k, beta: the settings the weights were computed with (``k`` is 0
+        where ``ilqg_valid`` is false; ``beta`` includes ``beta_factor``).
+      info: the step's :class:`SamplerInfo`.
+    """
+
+    x: jax.Array
+    U_prev: jax.Array
+    U_m: jax.Array
+    V: jax.Array
+    X: jax.Array
+    costs: jax.Array
+    log_weights: jax.Array
+    weights: jax.Array
+    ess: jax.Array
+    U: jax.Array
+    plan: jax.Array
+    u: jax.Array
+    next_U: jax.Array
+    ilqg: ilqg_lib.ILQGResult | None
+    hessian_c: jax.Array
+    ilqg_valid: jax.Array
+    noise_precision: jax.Array
+    lambda_: jax.Array
+    k: jax.Array
+    beta: jax.Array
+    info: SamplerInfo
 
 
 def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: str):
@@ -101,6 +156,7 @@ def sampler_controller(
     beta: float = 1.0,
     sample_around: str = "previous",
     covariance: str = "quu",
+    candidates: bool = False,
     ilqg_kwargs: dict | None = None,
     ess_target: float | None = None,
     mixing: str = "fixed",
@@ -114,6 +170,20 @@ def sampler_controller(
     ignored (may be ``None``) and chosen each step. ``mixing="agreement"`` makes
     ``k`` the upper bound ``k_max`` of the adaptive rule (with ``k_min``,
     ``adapt_beta``, ``beta_max_factor``; :mod:`into_jax.adaptive`).
+
+    ``candidates=True`` (beyond the paper) replaces the first samples by zero-noise
+    candidates: the shifted previous plan, and ``u_iLQG`` where iLQG runs. They are
+    weighted by the same formula as the noisy samples (as if drawn from ``q``), so
+    with greedy weights the plan is never worse on ``S`` than the best candidate,
+    and the iLQG term can favour ``u_iLQG`` itself. ``num_samples`` counts them: at
+    least one noisy sample must remain.
+
+    ``lambda_``, ``beta``, ``k`` and a scalar ``noise_sigma`` may be traced arrays,
+    and ``sample_around`` / ``candidates`` traced booleans (``True``: around
+    ``u_iLQG``; with the candidates). Build the controller inside the jitted function:
+    one compiled program then serves every value, and a sweep is a ``vmap`` over
+    them. Range checks only run on concrete values; with a traced ``k`` the iLQG
+    term is always computed.
     """
     num_samples = check_int("num_samples", num_samples)
     if ess_target is None:
@@ -122,9 +192,16 @@ def sampler_controller(
         ess_target = temperature.check_ess_target(ess_target)
     beta = check_positive("beta", beta)
     k = adaptive.check_unit("k", k)
-    check_choice("sample_around", sample_around, ("previous", "ilqg"))
+    # sample_around and candidates may be traced booleans (True: around u_iLQG; with
+    # the candidates), so that a sweep over them is one program.
+    around_traced = sampler.is_traced(sample_around)
+    if not around_traced:
+        check_choice("sample_around", sample_around, ("previous", "ilqg"))
     check_choice("covariance", covariance, ("quu", "schur"))
     check_choice("mixing", mixing, ("fixed", "agreement"))
+    candidates_traced = sampler.is_traced(candidates)
+    if not candidates_traced and not isinstance(candidates, bool):
+        raise TypeError(f"candidates: expected a bool, got {candidates!r}")
     if mixing == "agreement":
         k_min = adaptive.check_unit("k_min", k_min)
         if k_min > k:
@@ -132,32 +209,53 @@ def sampler_controller(
         beta_max_factor = adaptive.check_beta_max_factor(beta_max_factor)
         if not isinstance(adapt_beta, bool):
             raise TypeError(f"adapt_beta: expected a bool, got {adapt_beta!r}")
-    if (k > 0 or sample_around == "ilqg" or mixing == "agreement") and not use_ilqg:
+    # A traced k may be anything in [0, 1]: keep the iLQG term in the program.
+    k_on = sampler.is_traced(k) or k > 0
+    around_ilqg = around_traced or sample_around == "ilqg"
+    if (k_on or around_ilqg or mixing == "agreement") and not use_ilqg:
         raise ValueError("k > 0, sample_around='ilqg' or mixing='agreement' needs iLQG")
+    candidates_on = candidates_traced or candidates
+    num_candidates = (1 + int(use_ilqg)) if candidates_on else 0
+    if num_samples <= num_candidates:
+        raise ValueError(
+            f"num_samples: with candidates=True it counts the {num_candidates} zero-noise "
+            f"candidates and must be >= {num_candidates + 1}, got {num_samples}"
+        )
     noise = sampler.make_noise(noise_sigma, task.nu)
     params = ilqg_lib.make_params(**(ilqg_kwargs or {}))
-    adaptive_mixing = mixing == "agreement" and k > 0
+    adaptive_mixing = mixing == "agreement" and k_on
 
-    def step(state: PlanState, x: jax.Array, key: jax.Array):
+    def explain(state: PlanState, x: jax.Array, key: jax.Array) -> StepSamples:
         task.check_state(x)
         task.check_plan(state.U, "state.U")
         U_prev = state.U.astype(x.dtype)
-        one = jnp.ones((), x.dtype)
+        dtype = x.dtype
+        one = jnp.ones((), dtype)
+        hessian_c = jnp.zeros((task.horizon, task.nu, task.nu), dtype)
         if use_ilqg:
             result = ilqg_lib.solve(task, x, U_prev, params)
-            precision_c, valid_c = ilqg_precision(result, beta, covariance)
-            k_eff = jnp.where(valid_c, k, 0.0) if k > 0 else 0.0
-            U_m = result.U if sample_around == "ilqg" else U_prev
-            u_c = result.U if k > 0 else None
+            hessian_c, valid_c = ilqg_precision(result, 1.0, covariance)
+            k_eff = jnp.where(valid_c, k, 0.0) if k_on else 0.0
+            if around_traced:
+                U_m = jnp.where(jnp.asarray(sample_around, bool), result.U, U_prev)
+            else:
+                U_m = result.U if around_ilqg else U_prev
+            u_c = result.U if k_on else None
             info_ilqg = ilqg_lib.ILQGInfo.of(result)
             backup = result.U
-            ilqg_used = valid_c & (k > 0)
+            ilqg_used = valid_c & k_on & (jnp.asarray(k) > 0)
         else:
-            precision_c, k_eff, u_c, info_ilqg = None, 0.0, None, None
+            result, valid_c, k_eff, u_c, info_ilqg = None, jnp.zeros((), bool), 0.0, None, None
             U_m, backup, ilqg_used = U_prev, U_prev, jnp.zeros((), bool)
         V = sampler.sample_controls(key, U_m, noise, num_samples, task)
-        S = rollout_batch(task, x, V).inference_cost
-        beta_factor = one
+        if candidates_on:
+            use = jnp.asarray(candidates, bool)
+            V = V.at[0].set(jnp.where(use, task.clip_controls(U_prev), V[0]))
+            if use_ilqg:
+                V = V.at[1].set(jnp.where(use, result.U, V[1]))
+        trajs = rollout_batch(task, x, V)
+        S = trajs.inference_cost
+        beta_eff = beta * one
         if adaptive_mixing:
             S_c = rollout(task, x, result.U).inference_cost
             mix = adaptive.agreement_mixing(
@@ -170,7 +268,9 @@ def sampler_controller(
             )
             k_eff = jnp.where(valid_c, mix.k, 0.0)
             beta_factor = mix.beta_factor
-            precision_c = precision_c / beta_factor
+        else:
+            beta_factor = one
+        beta_eff = beta_eff * beta_factor
         out = sampler.weigh(
             S,
             V,
@@ -179,26 +279,53 @@ def sampler_controller(
             lambda_,
             k_eff,
             u_c,
-            None if u_c is None else precision_c,
+            None if u_c is None else hessian_c / beta_eff,
             ess_target,
         )
-        U_new = jnp.where(out.valid, out.U, backup)
-        U_new = jnp.where(jnp.all(jnp.isfinite(U_new)), U_new, U_prev)
+        plan = jnp.where(out.valid, out.U, backup)
+        plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
         info = SamplerInfo(
-            out.weights,
-            out.ess,
-            out.costs,
-            info_ilqg,
-            ilqg_used,
-            ~out.valid,
-            out.lambda_,
-            out.num_excluded,
-            jnp.asarray(k_eff, x.dtype),
-            beta_factor,
+            weights=out.weights,
+            ess=out.ess,
+            sample_costs=out.costs,
+            ilqg=info_ilqg,
+            ilqg_used=ilqg_used,
+            fallback=~out.valid,
+            lambda_=out.lambda_,
+            num_excluded=out.num_excluded,
+            k=jnp.asarray(k_eff, dtype),
+            beta_factor=beta_factor,
+            diagnostics=out.diagnostics,
         )
-        return U_new[0], PlanState(shift_plan(U_new)), info
+        return StepSamples(
+            x=x,
+            U_prev=U_prev,
+            U_m=U_m,
+            V=V,
+            X=trajs.X,
+            costs=S,
+            log_weights=out.log_weights,
+            weights=out.weights,
+            ess=out.ess,
+            U=out.U,
+            plan=plan,
+            u=plan[0],
+            next_U=shift_plan(plan),
+            ilqg=result,
+            hessian_c=hessian_c,
+            ilqg_valid=valid_c,
+            noise_precision=noise.precision.astype(dtype),
+            lambda_=out.lambda_.astype(dtype),
+            k=jnp.asarray(k_eff, dtype),
+            beta=jnp.asarray(beta_eff, dtype),
+            info=info,
+        )
 
-    return Controller(make_init(task), step)
+    def step(state: PlanState, x: jax.Array, key: jax.Array):
+        s = explain(state, x, key)
+        return s.u, PlanState(s.next_U), s.info
+
+    return Controller(make_init(task), step, explain)
 
 
 def into(
@@ -211,6 +338,7 @@ def into(
     noise_sigma: Any = 0.25,
     sample_around: str = "previous",
     covariance: str = "quu",
+    candidates: bool = False,
     ess_target: float | None = None,
     **ilqg_kwargs: Any,
 ) -> Controller:
@@ -225,6 +353,9 @@ def into(
       noise_sigma: sampling covariance ``Sigma`` (scalar, ``[nu]`` or ``[nu, nu]``).
       sample_around: ``"previous"`` (the shifted plan) or ``"ilqg"``.
       covariance: ``"quu"`` or ``"schur"``.
+      candidates: beyond the paper: the first two of the ``K`` samples are the
+        shifted previous plan and ``u_iLQG`` themselves (zero noise); see
+        :func:`sampler_controller`.
       ess_target: if set, in ``(0, 1]``: ``lambda_`` is ignored and chosen each step
         so that the weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
       **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
@@ -239,6 +370,7 @@ def into(
         beta=beta,
         sample_around=sample_around,
         covariance=covariance,
+        candidates=candidates,
         ilqg_kwargs=ilqg_kwargs,
         ess_target=ess_target,
     )

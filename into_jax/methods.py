@@ -9,6 +9,7 @@ beyond the paper: ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``,
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -16,7 +17,7 @@ from into_jax.adaptive import into_adaptive
 from into_jax.cem import cem
 from into_jax.controller import Controller
 from into_jax.gradshoot import gradshoot
-from into_jax.ilqg import ilqg
+from into_jax.ilqg import ILQGParams, ilqg
 from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
@@ -43,14 +44,73 @@ def names() -> list[str]:
     return list(METHODS)
 
 
-def hyperparameters(method: str, task: Task, **overrides: Any) -> dict[str, Any]:
-    """The task's defaults for ``method`` updated by ``overrides``."""
+# Presets: "paper" is the task's table of the paper's settings (``task.defaults``);
+# "recommended" overlays, for the methods that have one, the settings measured to work
+# beyond the paper (benchmarks/FIDELITY.md). A method without a recommendation has
+# only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
+RECOMMENDED: dict[str, dict[str, Any]] = {}
+PRESETS: tuple[str, ...] = ("paper", "recommended")
+DEFAULT_PRESET: dict[str, str] = {}
+
+
+def presets(method: str) -> tuple[str, ...]:
+    """The presets ``method`` has: ``("paper",)`` or ``("paper", "recommended")``."""
+    _check_method(method)
+    return PRESETS if method in RECOMMENDED else PRESETS[:1]
+
+
+def _check_method(method: str) -> None:
     if method not in METHODS:
         raise ValueError(f"method: unknown method {method!r}; known: {', '.join(METHODS)}")
-    return {**task.defaults.get(method, {}), **overrides}
 
 
-def make_controller(method: str, task: Task, **overrides: Any) -> Controller:
-    """Builds the controller ``method`` for ``task`` with its default hyperparameters."""
-    params = hyperparameters(method, task, **overrides)  # validates the name first
+def hyperparameters(
+    method: str, task: Task, preset: str | None = None, **overrides: Any
+) -> dict[str, Any]:
+    """The settings ``make_controller(method, task, preset=..., **overrides)`` uses.
+
+    ``preset="paper"``: the task's table of the paper's settings; ``"recommended"``:
+    those with the method's recommended overlay (:data:`RECOMMENDED`); ``None``: the
+    method's default preset. Keyword overrides win over both.
+    """
+    _check_method(method)
+    name = DEFAULT_PRESET.get(method, "paper") if preset is None else preset
+    if name not in presets(method):
+        raise ValueError(
+            f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
+        )
+    overlay = RECOMMENDED.get(method, {}) if name == "recommended" else {}
+    return {**task.defaults.get(method, {}), **overlay, **overrides}
+
+
+def make_controller(
+    method: str, task: Task, preset: str | None = None, **overrides: Any
+) -> Controller:
+    """Builds the controller ``method`` for ``task`` from a preset of its settings.
+
+    Args:
+      method: a registered name (:func:`names`).
+      task: the task; its ``defaults[method]`` are the paper's settings.
+      preset: ``"paper"`` or ``"recommended"`` (see :func:`hyperparameters`);
+        ``None`` picks the method's default.
+      **overrides: hyperparameters that replace the preset's.
+    """
+    params = hyperparameters(method, task, preset, **overrides)  # validates the name first
+    valid = valid_keys(method)
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise TypeError(
+            f"{method}: unexpected hyperparameter {unknown[0]!r}; valid: {', '.join(valid)}"
+        )
     return METHODS[method](task, **params)
+
+
+def valid_keys(method: str) -> tuple[str, ...]:
+    """The hyperparameters ``method`` takes: its factory's keywords, and iLQG's
+    (:class:`into_jax.ilqg.ILQGParams`) for the methods that run iLQG."""
+    _check_method(method)
+    sig = inspect.signature(METHODS[method])
+    keys = [n for n, p in sig.parameters.items() if p.kind is p.KEYWORD_ONLY]
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        keys += [k for k in ILQGParams._fields if k not in keys]
+    return tuple(keys)

@@ -23,6 +23,37 @@ from into_jax.controller import Controller
 from into_jax.task import Task
 
 
+class StepDiagnostics(NamedTuple):
+    """Per-step weight diagnostics along an episode (``[N]`` each; NaN / false for
+    controllers that report none, and after completion).
+
+    Attributes:
+      greedy: the heaviest sample was the cheapest (``argmax w == argmin S``).
+      ess: effective sample size of the step's weights.
+      cost_range: ``(max S - min S) / lambda`` over the samples (log-weight units).
+      prior_range: spread of the Gaussian (KL) terms of ``log w`` over the samples.
+    """
+
+    greedy: jax.Array
+    ess: jax.Array
+    cost_range: jax.Array
+    prior_range: jax.Array
+
+
+def step_diagnostics(info: Any, dtype: Any) -> StepDiagnostics:
+    """The :class:`StepDiagnostics` row of one step's controller ``info``."""
+    d = getattr(info, "diagnostics", None)
+    nan = jnp.full((), jnp.nan, dtype)
+    if d is None:
+        return StepDiagnostics(jnp.zeros((), bool), nan, nan, nan)
+    return StepDiagnostics(
+        greedy=jnp.asarray(d.greedy, bool),
+        ess=jnp.asarray(info.ess, dtype),
+        cost_range=jnp.asarray(d.cost_range, dtype),
+        prior_range=jnp.asarray(d.prior_range, dtype),
+    )
+
+
 class EpisodeResult(NamedTuple):
     """One closed-loop episode.
 
@@ -38,6 +69,7 @@ class EpisodeResult(NamedTuple):
       steps: control steps run (until completion, or ``N``).
       guard_steps: steps where a NaN guard fired (derivatives, samples or plant).
       plant_nonfinite: the plant state became non-finite and the episode stopped.
+      diagnostics: :class:`StepDiagnostics` of the sampler's weights per step.
     """
 
     X: jax.Array
@@ -49,6 +81,7 @@ class EpisodeResult(NamedTuple):
     steps: jax.Array
     guard_steps: jax.Array
     plant_nonfinite: jax.Array
+    diagnostics: StepDiagnostics
 
 
 def guard_fired(info: Any) -> jax.Array:
@@ -111,6 +144,12 @@ def run_episode(
         X=jnp.zeros((N + 1, task.nx), dtype).at[0].set(x0),
         U=jnp.zeros((N, task.nu), dtype),
         costs=jnp.zeros((N,), dtype),
+        diag=StepDiagnostics(
+            greedy=jnp.zeros((N,), bool),
+            ess=jnp.full((N,), jnp.nan, dtype),
+            cost_range=jnp.full((N,), jnp.nan, dtype),
+            prior_range=jnp.full((N,), jnp.nan, dtype),
+        ),
     )
 
     def cond(c):
@@ -140,6 +179,9 @@ def run_episode(
             X=c["X"].at[t + 1].set(x_next),
             U=c["U"].at[t].set(u),
             costs=c["costs"].at[t].set(cost),
+            diag=jax.tree.map(
+                lambda rows, row: rows.at[t].set(row), c["diag"], step_diagnostics(info, dtype)
+            ),
         )
 
     c = jax.lax.while_loop(cond, body, carry)
@@ -147,15 +189,16 @@ def run_episode(
     idx = jnp.arange(N + 1)
     X = jnp.where((idx <= c["t"])[:, None], c["X"], c["x"])
     return EpisodeResult(
-        X,
-        c["U"],
-        c["costs"],
-        c["total"],
-        c["done"],
-        c["failed"],
-        c["t"],
-        c["guards"],
-        c["broken"],
+        X=X,
+        U=c["U"],
+        costs=c["costs"],
+        total_cost=c["total"],
+        success=c["done"],
+        failed=c["failed"],
+        steps=c["t"],
+        guard_steps=c["guards"],
+        plant_nonfinite=c["broken"],
+        diagnostics=c["diag"],
     )
 
 

@@ -21,6 +21,7 @@ def mppi(
     lambda_: float | None = None,
     noise_sigma: Any = 0.25,
     ess_target: float | None = None,
+    candidates: bool = False,
 ) -> Controller:
     """The MPPI controller.
 
@@ -31,6 +32,8 @@ def mppi(
       noise_sigma: sampling covariance (scalar, ``[nu]`` or ``[nu, nu]``).
       ess_target: if set, in ``(0, 1]``: ``lambda`` is chosen each step so that the
         weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
+      candidates: beyond the paper: the first sample is the shifted previous plan
+        itself (zero noise); see :func:`into_jax.into.sampler_controller`.
     """
     return sampler_controller(
         task,
@@ -40,4 +43,5 @@ def mppi(
         use_ilqg=False,
         k=0.0,
         ess_target=ess_target,
+        candidates=candidates,
     )

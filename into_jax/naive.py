@@ -15,7 +15,13 @@ from into_jax.task import Task
 
 
 def naive(
-    task: Task, *, num_samples: int, lambda_: float, noise_sigma: Any = 0.25, **ilqg_kwargs: Any
+    task: Task,
+    *,
+    num_samples: int,
+    lambda_: float,
+    noise_sigma: Any = 0.25,
+    candidates: bool = False,
+    **ilqg_kwargs: Any,
 ) -> Controller:
     """The naive combination controller.
 
@@ -24,6 +30,8 @@ def naive(
       num_samples: MPPI samples per step ``K >= 1``.
       lambda_: MPPI temperature ``> 0``.
       noise_sigma: sampling covariance.
+      candidates: beyond the paper: the first two samples are the shifted previous
+        plan and ``u_iLQG`` (zero noise); see :func:`into_jax.into.sampler_controller`.
       **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
     """
     return sampler_controller(
@@ -34,5 +42,6 @@ def naive(
         use_ilqg=True,
         k=0.0,
         sample_around="ilqg",
+        candidates=candidates,
         ilqg_kwargs=ilqg_kwargs,
     )

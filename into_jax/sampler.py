@@ -38,12 +38,32 @@ class Noise(NamedTuple):
     precision: jax.Array
 
 
+def is_traced(value: Any) -> bool:
+    """Whether ``value`` is a JAX tracer (a hyperparameter passed as a traced input).
+
+    Traced hyperparameters cannot be range-checked in Python; their checks run where
+    the value is concrete (the same settings built outside ``jit``).
+    """
+    return isinstance(value, jax.core.Tracer)
+
+
 def make_noise(noise_sigma: Any, nu: int) -> Noise:
     """``noise_sigma``: a scalar (``s I``), a diagonal ``[nu]`` or a full ``[nu, nu]``.
+
+    A traced ``noise_sigma`` (inside ``jit``/``vmap``) must be a scalar variance ``s``:
+    then ``Sigma = s I``, ``chol = sqrt(s) I`` and ``Sigma^-1 = I / s`` are built in JAX.
 
     Raises:
       ValueError: wrong shape, or not symmetric positive definite.
     """
+    if is_traced(noise_sigma):
+        s = jnp.asarray(noise_sigma, jnp.float32)
+        if s.ndim != 0:
+            raise ValueError(
+                f"noise_sigma: a traced noise_sigma must be a scalar variance, got shape {s.shape}"
+            )
+        eye = jnp.eye(nu, dtype=jnp.float32)
+        return Noise(s * eye, jnp.sqrt(s) * eye, eye / s)
     try:
         s = np.asarray(noise_sigma, np.float64)
     except (TypeError, ValueError) as err:
@@ -76,6 +96,31 @@ def _quadratic(d: jax.Array, P: jax.Array) -> jax.Array:
     return jnp.einsum("...ti,tij,...tj->...", d, P, d)
 
 
+def prior_log_weights(
+    V: jax.Array,
+    U_m: jax.Array,
+    noise_precision: jax.Array,
+    k: float | jax.Array = 0.0,
+    u_c: jax.Array | None = None,
+    precision_c: jax.Array | None = None,
+) -> jax.Array:
+    """The Gaussian part of :func:`log_weights`: everything but ``-S/lambda``::
+
+        g(V) = -1/2 sum_t [ (1-k) v_t' Sigma^-1 v_t + k (v_t - u_c,t)' P_c,t (v_t - u_c,t)
+                           - (v_t - U_m,t)' Sigma^-1 (v_t - U_m,t) ]
+
+    i.e. ``(1-k) log p(V) + k log c(V) - log q(V)`` up to a constant. Shapes as in
+    :func:`log_weights`; returns ``[K]``.
+    """
+    passive = _quadratic(V, noise_precision)
+    proposal = _quadratic(V - U_m, noise_precision)
+    if u_c is None:
+        ilqg_term = jnp.zeros_like(passive)
+    else:
+        ilqg_term = _quadratic(V - u_c, precision_c)
+    return -0.5 * ((1.0 - k) * passive + k * ilqg_term - proposal)
+
+
 def log_weights(
     S: jax.Array,
     V: jax.Array,
@@ -86,7 +131,7 @@ def log_weights(
     u_c: jax.Array | None = None,
     precision_c: jax.Array | None = None,
 ) -> jax.Array:
-    """Unnormalised log importance weights of ``DESIGN.md``.
+    """Unnormalised log importance weights of ``DESIGN.md``: ``-S/lambda + g(V)``.
 
     Args:
       S: inference costs ``[K]``.
@@ -99,15 +144,10 @@ def log_weights(
       precision_c: ``Sigma_c,t^-1 = Quu_t / beta``: ``[T, nu, nu]``.
 
     Returns:
-      ``log w: [K]`` (up to a constant common to all samples).
+      ``log w: [K]`` (up to a constant common to all samples); ``g(V)`` is
+      :func:`prior_log_weights`.
     """
-    passive = _quadratic(V, noise_precision)
-    proposal = _quadratic(V - U_m, noise_precision)
-    if u_c is None:
-        ilqg_term = jnp.zeros_like(passive)
-    else:
-        ilqg_term = _quadratic(V - u_c, precision_c)
-    return -S / lambda_ - 0.5 * ((1.0 - k) * passive + k * ilqg_term - proposal)
+    return -S / lambda_ + prior_log_weights(V, U_m, noise_precision, k, u_c, precision_c)
 
 
 def normalize(log_w: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -139,6 +179,47 @@ def sample_controls(
     return task.clip_controls(U_m + z @ noise.chol.astype(U_m.dtype).T)
 
 
+class WeightDiagnostics(NamedTuple):
+    """What decided the weights of one sampler step (``log w = -S/lambda + g``).
+
+    Attributes:
+      greedy: the heaviest sample is the cheapest one (``argmax w == argmin S``):
+        the weights picked by cost alone, whatever the Gaussian terms said.
+      cost_range: spread of the cost term, ``(max S - min S) / lambda``, over the
+        finite samples, in log-weight units.
+      prior_range: spread of the Gaussian terms ``g(V)`` (KL to the passive and the
+        iLQG distributions, minus the proposal) over the same samples.
+      max_weight: the largest normalised weight (1: one-hot).
+
+    ``cost_range >> prior_range`` means the iLQG term cannot change the winner;
+    ``cost_range >> 1`` with ``max_weight`` near 1 means one-hot weights.
+    """
+
+    greedy: jax.Array
+    cost_range: jax.Array
+    prior_range: jax.Array
+    max_weight: jax.Array
+
+
+def _finite_range(values: jax.Array, finite: jax.Array) -> jax.Array:
+    hi = jnp.max(jnp.where(finite, values, -jnp.inf))
+    lo = jnp.min(jnp.where(finite, values, jnp.inf))
+    return jnp.where(jnp.any(finite), hi - lo, 0.0)
+
+
+def diagnose(S: jax.Array, prior: jax.Array, lambda_: jax.Array, w: jax.Array):
+    """:class:`WeightDiagnostics` of costs ``S [K]``, Gaussian terms ``prior [K]``
+    and normalised weights ``w [K]`` at temperature ``lambda_``."""
+    finite = jnp.isfinite(S) & jnp.isfinite(prior)
+    cheapest = jnp.argmin(jnp.where(finite, S, jnp.inf))
+    return WeightDiagnostics(
+        greedy=jnp.argmax(w) == cheapest,
+        cost_range=_finite_range(S, finite) / lambda_,
+        prior_range=_finite_range(prior, finite),
+        max_weight=jnp.max(w),
+    )
+
+
 class SampleStep(NamedTuple):
     """One sampler update.
 
@@ -149,6 +230,7 @@ class SampleStep(NamedTuple):
       valid: some sample had a finite weight and ``U`` is finite.
       lambda_: the temperature used (fixed, or chosen by :mod:`into_jax.temperature`).
       num_excluded: samples with a non-finite log-weight (zero weight).
+      diagnostics: :class:`WeightDiagnostics` (greedy? cost vs Gaussian terms).
     """
 
     U: jax.Array
@@ -160,6 +242,7 @@ class SampleStep(NamedTuple):
     valid: jax.Array
     lambda_: jax.Array
     num_excluded: jax.Array
+    diagnostics: WeightDiagnostics
 
 
 def weigh(
@@ -167,11 +250,11 @@ def weigh(
     V: jax.Array,
     U_m: jax.Array,
     noise: Noise,
-    lambda_: float | None,
+    lambda_: float | jax.Array | None,
     k: float | jax.Array = 0.0,
     u_c: jax.Array | None = None,
     precision_c: jax.Array | None = None,
-    ess_target: float | None = None,
+    ess_target: float | jax.Array | None = None,
 ) -> SampleStep:
     """Weights rolled-out samples by :func:`log_weights` and averages them.
 
@@ -180,20 +263,31 @@ def weigh(
     weights is ``ess_target`` times the number of finite samples.
     """
     precision = noise.precision.astype(V.dtype)
+    prior = prior_log_weights(V, U_m, precision, k, u_c, precision_c)
     if ess_target is None:
         lam = jnp.asarray(lambda_, S.dtype)
-        logw = log_weights(S, V, U_m, precision, lambda_, k, u_c, precision_c)
+        logw = -S / lam + prior
     else:
         from into_jax import temperature  # temperature imports this module
 
-        base = log_weights(jnp.zeros_like(S), V, U_m, precision, 1.0, k, u_c, precision_c)
-        lam = temperature.solve_temperature(S, ess_target, base).lambda_
-        logw = temperature.tempered_log_weights(S, lam, base)
+        lam = temperature.solve_temperature(S, ess_target, prior).lambda_
+        logw = temperature.tempered_log_weights(S, lam, prior)
     w, valid = normalize(logw)
     U = jnp.einsum("k,ktu->tu", w, V)
     valid = valid & jnp.all(jnp.isfinite(U))
     excluded = jnp.sum(~jnp.isfinite(logw)).astype(jnp.int32)
-    return SampleStep(U, V, S, logw, w, effective_sample_size(w), valid, lam, excluded)
+    return SampleStep(
+        U=U,
+        V=V,
+        costs=S,
+        log_weights=logw,
+        weights=w,
+        ess=effective_sample_size(w),
+        valid=valid,
+        lambda_=lam,
+        num_excluded=excluded,
+        diagnostics=diagnose(S, prior, lam, w),
+    )
 
 
 def sample_step(

@@ -67,7 +67,12 @@ class TemperatureInfo(NamedTuple):
 
 
 def check_ess_target(value) -> float:
-    """``ess_target`` must be a number in ``(0, 1]``; raises ``TypeError``/``ValueError``."""
+    """``ess_target`` must be a number in ``(0, 1]``; raises ``TypeError``/``ValueError``.
+
+    A traced value (a swept hyperparameter inside ``jit``) passes unchecked.
+    """
+    if isinstance(value, jax.core.Tracer):
+        return value
     try:
         v = float(value)
     except (TypeError, ValueError) as err:
