@@ -126,8 +126,9 @@ def test_concrete_hyperparameters_are_still_checked(task):
         into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, candidates="yes")
     with pytest.raises(ValueError, match="traced noise_sigma must be a scalar"):
         jax.jit(
-            lambda s: into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s)
-            .step(PlanState(U0), X, jax.random.PRNGKey(0))[0]
+            lambda s: into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s).step(
+                PlanState(U0), X, jax.random.PRNGKey(0)
+            )[0]
         )(jnp.ones(2))
 
 
@@ -143,7 +144,8 @@ def test_candidates_bound_the_plan_cost_under_bad_noise(task):
         plan_cost = rollout(task, X, s.plan).inference_cost
         return plan_cost, s.costs, s.V, s.ilqg.U
 
-    plan_cost, costs, V, u_ilqg = fast_jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(0), 8))
+    keys = jax.random.split(jax.random.PRNGKey(0), 8)
+    plan_cost, costs, V, u_ilqg = fast_jit(jax.vmap(one))(keys)
     np.testing.assert_allclose(V[:, 0], np.broadcast_to(U0, V[:, 0].shape), rtol=0, atol=0)
     np.testing.assert_allclose(V[:, 1], u_ilqg, rtol=0, atol=0)
     best_candidate = np.minimum(costs[:, 0], costs[:, 1])
