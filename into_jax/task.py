@@ -136,6 +136,11 @@ class Task:
       failure: ``failure(x, features) -> bool``; once true in an episode, the episode
         cannot succeed (e.g. touching an obstacle). Default: never.
       defaults: per-method hyperparameters, ``{"into": {...}, "mppi": {...}, ...}``.
+      costs: which cost set the task's costs implement, for reports (the bundled
+        tasks: ``"paper"``, ``"authors"``, or ``"<set>+custom Q,..."``; default
+        ``"custom"``).
+      cost_weights: informative ``{"Q": ..., "Q_T": ..., "R": ...}`` (may be empty);
+        the cost functions, not these, define the task.
     """
 
     def __init__(
@@ -157,6 +162,8 @@ class Task:
         init_noise: Any = 0.0,
         goal: Any = None,
         defaults: Mapping[str, Mapping[str, Any]] | None = None,
+        costs: str = "custom",
+        cost_weights: Mapping[str, Any] | None = None,
     ):
         if not isinstance(mj_model, mujoco.MjModel):
             raise TypeError(f"mj_model: expected mujoco.MjModel, got {type(mj_model).__name__}")
@@ -179,7 +186,11 @@ class Task:
                 raise ValueError(f"{arg}: must be an integer >= 1, got {value!r}")
         if mj_model.nu < 1:
             raise ValueError("mj_model: the model has no actuators (nu = 0); nothing to control")
+        if not isinstance(costs, str):
+            raise TypeError(f"costs: expected a string label, got {type(costs).__name__}")
         self.name = name
+        self.costs = costs
+        self.cost_weights = dict(cost_weights or {})
         self.mj_model = mj_model
         try:
             self.model = mjx.put_model(mj_model, impl="jax")

@@ -28,15 +28,19 @@ T = 20
 # Hand-placed configurations. "contact": about 5 mm of penetration between the
 # task's feature geoms (checked against C MuJoCo below); "separated": the task's x0.
 # u_contact presses further into the contact; u_free is a free motion from x0.
+# Recomputed for the authors' geometry with C MuJoCo (bisection on q1 for a contact
+# distance of -5 mm, q2 = q3 = 0): finger -1.2931 (fingertip on the spinner's side,
+# spinner upright) -> -4.99 mm; obstacle -0.1049 (arm on obstacle 4) -> -5.02 mm;
+# push unchanged (the arm frame is unchanged): -5.00 mm.
 CASES = {
     "finger_spinner": dict(
         nx=6,
-        contact=[1.235, 0.0, 0.0, 0.0, 0.0, 0.0],
-        u_contact=[0.3, 0.3],
+        contact=[-1.2931, 0.0, 0.0, 0.0, 0.0, 0.0],
+        u_contact=[-0.3, -0.2],
         u_free=[0.5, -0.5],
         # A state in contact with every joint moving (frictionloss and cones are
         # then in a smooth regime) for the derivative test.
-        jac_point=([1.235, 0.0, 0.0, 0.3, -0.2, 0.5], [0.3, -0.2]),
+        jac_point=([-1.2931, 0.0, 0.0, -0.3, -0.2, 0.5], [-0.3, -0.2]),
     ),
     "push_object": dict(
         nx=10,
@@ -50,10 +54,10 @@ CASES = {
     ),
     "obstacle_avoidance": dict(
         nx=6,
-        contact=[-0.1236, 0.0, 0.0, 0.0, 0.0, 0.0],
+        contact=[-0.1049, 0.0, 0.0, 0.0, 0.0, 0.0],
         u_contact=[-0.3, 0.0, 0.0],
         u_free=[0.6, -0.5, 0.7],
-        jac_point=([-0.1236, 0.0, 0.0, -0.2, 0.3, -0.4], [-0.3, 0.2, 0.1]),
+        jac_point=([-0.1049, 0.0, 0.0, -0.2, 0.3, -0.4], [-0.3, 0.2, 0.1]),
     ),
 }
 # MJX (float64) vs C MuJoCo over T steps: states agree to ATOL_SIM.

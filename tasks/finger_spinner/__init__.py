@@ -1,32 +1,49 @@
-"""Finger-spinner (the paper's Section V-B).
+"""Finger-spinner (the paper's Section V-B), as the authors built it.
 
-A 2-link finger turns a passive spinner (model: ``finger_spinner.xml``; it documents
-two departures from the authors' model: the spinner sits 0.4 m beside the finger base,
-because at (-0.2, -0.4) the finger cannot reach it from the start angle, and friction
-cones are pyramidal, because jacfwd through MJX's elliptic cones is NaN). State
+A 2-link finger turns a passive spinner (model: ``finger_spinner.xml``, which cites
+the geometry): the finger base at (-0.2, 0, -0.01), the spinner hinge straight below
+it at (-0.2, 0, -0.4), 0.39 m away and within the fingertip's reach; the proximal
+joint has ``ref = -90`` degrees, so ``q = 0`` points the finger along +x; very soft
+contact (``solimp = "0 0.9 0.01"``, ``solref = ".02 1"``). State
 ``x = (q_proximal, q_distal, q_spinner, and their velocities)`` in R^6; the start is
 ``(0.57, 0, -4.5, 0, 0, 0)`` (the authors'), the goal spinner angle 0 (the goal state
 is 0; the cost ignores the finger).
 
-Smooth cost (iLQG and the samplers), the paper's Q::
+Deviations forced by MJX (details in the XML): pyramidal friction cones (jacfwd through
+MJX's elliptic cones is NaN), solver iterations 4 / 8 line-search, not 200
+(benchmarks/SOLVER_SETTINGS.md), and no cylinder decorations.
 
-    l(x, u) = (x - g)' Q (x - g) + u' R u,   Q = Q_T = diag(0, 0, 1.5e4, 0, 0, 50)
+Measured with C MuJoCo (float64): from the start the fingertip is out of contact
+range; over a sweep of both finger angles it penetrates the spinner (at angle -4.5) by
+up to 5 cm; 64 episodes of 225 steps of held uniform random controls from the start
+touch the spinner in 49 episodes (4.3 % of steps).
+
+Smooth cost (iLQG and the samplers)::
+
+    l(x, u) = (x - g)' Q (x - g) + u' R u
     l_T(x)  = (x - g)' Q_T (x - g)
 
-``R = 0.1 I`` is ours (the paper gives none; as in the cartpole): it keeps ``Quu``
-positive definite where ``B`` vanishes (finger out of contact).
+Cost sets (config entry ``costs``; explicit ``Q``, ``Q_T``, ``R`` entries win):
+
+* ``"paper"`` (default): ``Q = Q_T = diag(0, 0, 1.5e4, 0, 0, 50)``; ``R = 0.1 I`` is
+  ours (the paper gives none; as in the cartpole): it keeps ``Quu`` positive definite
+  where ``B`` vanishes (finger out of contact).
+* ``"authors"``: nothing beyond the paper is known of the authors' finger cost (their
+  finger task code was not read), so the same weights as ``"paper"``; the set exists
+  so that every task takes ``costs="authors"``.
 
 Inference cost (samplers only) adds, at every ``x_{t+1}``, the paper's contact term::
 
     contact_cost(x, f) = 1(no finger-spinner contact) * (x - g)' Q (x - g)
 
 i.e. a step without contact costs its state error twice. The feature ``f = [d]`` is the
-smallest signed distance between a finger capsule and a spinner capsule, read from
-MJX's contact arrays; "contact" is ``d < CONTACT_TOL = 1e-3`` m (touching, or within
-1 mm: MuJoCo's soft contacts act at ``d < 0``, the millimetre keeps a grazing contact
-from flickering). The paper's "error" is not specified further; the authors' text says
-it "tracks the global positions of bodies". We use the state-error quadratic, the one
-quantity the task defines, so the term is on the cost's own scale.
+smallest signed distance between a finger geom (proximal link, fingertip) and a spinner
+capsule, read from MJX's contact arrays; "contact" is ``d < CONTACT_TOL = 1e-3`` m
+(touching, or within 1 mm: MuJoCo's soft contacts act at ``d < 0``, the millimetre
+keeps a grazing contact from flickering). The paper's "error" is not specified
+further; the authors' text says it "tracks the global positions of bodies". We use the
+state-error quadratic, the one quantity the task defines, so the term is on the cost's
+own scale.
 
 Success (ours; the authors' code has none): ``|q_spinner| < 0.2`` rad and
 ``|qdot_spinner| < 1`` rad/s, held for 50 steps (0.5 s), within 2000 steps (20 s).
@@ -46,16 +63,20 @@ import jax.numpy as jnp
 import mujoco
 
 from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
+from tasks import _costs
 
 XML = os.path.join(os.path.dirname(__file__), "finger_spinner.xml")
 
 GOAL = jnp.zeros(6)
 X0 = jnp.array([0.57, 0.0, -4.5, 0.0, 0.0, 0.0])
-Q = jnp.diag(jnp.array([0.0, 0.0, 1.5e4, 0.0, 0.0, 50.0]))
-Q_T = Q
-R = 0.1 * jnp.eye(2)
+_PAPER = dict(Q=[0.0, 0.0, 1.5e4, 0.0, 0.0, 50.0], Q_T=[0.0, 0.0, 1.5e4, 0.0, 0.0, 50.0])
+COSTS = {"paper": dict(_PAPER, R=[0.1, 0.1]), "authors": dict(_PAPER, R=[0.1, 0.1])}
+# The paper's weights (module constants kept for callers that read them).
+Q = jnp.diag(jnp.array(COSTS["paper"]["Q"]))
+Q_T = jnp.diag(jnp.array(COSTS["paper"]["Q_T"]))
+R = jnp.diag(jnp.array(COSTS["paper"]["R"]))
 CONTACT_TOL = 1e-3
-FINGER_GEOMS = ["proximal", "distal"]
+FINGER_GEOMS = ["proximal", "fingertip"]
 OBJECT_GEOMS = ["cap1", "cap2"]
 
 
@@ -67,6 +88,10 @@ def default_config() -> dict[str, Any]:
         success_hold_steps=50,
         n_substeps=1,
         init_noise=(0.05, 0.05, 0.05, 0.0, 0.0, 0.0),
+        costs="paper",  # or "authors"; see the module docstring
+        Q=None,  # None: from the cost set; else a diagonal [6] or a 6x6 matrix
+        Q_T=None,
+        R=None,  # None, a scalar, [2] or 2x2
         defaults={
             "into": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
             "mppi": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
@@ -83,21 +108,26 @@ def default_config() -> dict[str, Any]:
     )
 
 
-state_error = quadratic_form(GOAL, Q)
-terminal_cost = quadratic_form(GOAL, Q_T)
-
-
-def running_cost(x, u):
-    return state_error(x) + u @ R.astype(u.dtype) @ u
-
-
 def in_contact(features):
     """Finger touches the spinner (``features[0]``: min finger-spinner distance)."""
     return features[0] < CONTACT_TOL
 
 
-def contact_cost(x, features):
-    return jnp.where(in_contact(features), 0.0, 1.0).astype(x.dtype) * state_error(x)
+def make_costs(Q, Q_T, R):
+    """``(running_cost, terminal_cost, contact_cost)`` with the weights as jit constants."""
+    state_error = quadratic_form(GOAL, Q)
+    terminal_cost = quadratic_form(GOAL, Q_T)
+
+    def running_cost(x, u):
+        return state_error(x) + u @ R.astype(u.dtype) @ u
+
+    def contact_cost(x, features):
+        return jnp.where(in_contact(features), 0.0, 1.0).astype(x.dtype) * state_error(x)
+
+    return running_cost, terminal_cost, contact_cost
+
+
+running_cost, terminal_cost, contact_cost = make_costs(Q, Q_T, R)
 
 
 def success(x):
@@ -110,17 +140,21 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
     ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
     keep the geom names.
     """
-    config = {**default_config(), **overrides}
+    cost_config, config = _costs.split_config({**default_config(), **overrides})
+    label, w = _costs.resolve(COSTS, 6, 2, **cost_config)
+    running, terminal, contact = make_costs(w["Q"], w["Q_T"], w["R"])
     mj_model = load_mjcf(XML) if mj_model is None else mj_model
     contact_features = pair_distance_feature(mj_model, FINGER_GEOMS, OBJECT_GEOMS)
 
     return Task(
         mj_model,
         name="finger_spinner",
-        running_cost=running_cost,
-        terminal_cost=terminal_cost,
+        running_cost=running,
+        terminal_cost=terminal,
         contact_features=contact_features,
-        contact_cost=contact_cost,
+        contact_cost=contact,
+        costs=label,
+        cost_weights=w,
         success=success,
         x0=X0,
         goal=GOAL,

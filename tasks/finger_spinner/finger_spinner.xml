@@ -1,48 +1,57 @@
-<!-- Finger-spinner, after the authors' model (DESIGN.md), itself a variant of the
-     DeepMind control suite finger. The finger moves in the x-z plane (hinge axes -y, as
-     in the control suite), hanging along -z at q = 0; positive angles swing its tip
-     towards +x, where the spinner is. No gravity.
+<!-- Finger-spinner as the authors built it (DESIGN.md, "Facts from the authors'
+     original C++ code"; their MJCF: Daniellayeghi/OptimisationBasedControl,
+     models/finger.xml, read at commit 03530fc), itself a variant of the DeepMind
+     control suite finger. The finger moves in the x-z plane (hinge axes -y). No gravity.
+     Placement (the authors'): finger base at (-0.2, 0, -0.01), spinner hinge at
+     (-0.2, 0, -0.4): straight below the base, 0.39 m away. The fingertip capsule's far
+     end is 0.18 + 0.161 + 0.03 = 0.371 m from the base and the spinner's ends reach
+     0.13 m from its hinge, so the fingertip reaches the spinner (tests/
+     test_task_instances.py checks it with C MuJoCo).
+     Joint reference (the authors'): the proximal joint has ref = -90 degrees
+     (-pi/2 here, compiler angle="radian"), so q = 0 is the model frame rotated by
+     +90 degrees about -y: at q = (0, 0) the finger points along +x; the start
+     q = (0.57, 0) points it 122.6 degrees from straight down, up and to +x.
      Finger: capsules 0.17 m (r 0.03) and 0.16 m (r 0.028), the distal link 0.18 m below
-     the base (as in the control suite); joint damping 0.1 and limits +-1.92 rad (+-110
-     deg, the control suite's) are ours; motors with gears 3 and 1.5, ctrl +-1.
-     Spinner: two capsules (r 0.04, half-length 0.09, 0.02 m either side of the hinge;
-     the control suite's shape) on a hinge with damping 0.15 and frictionloss 0.01.
-     Angle 0: the spinner's long axis along +z.
-     Placement (adjusted): the hinge is 0.4 m beside the finger base at the same height,
-     as in the control suite, not at (-0.2, -0.4) (0.447 m away). With these link
-     lengths the fingertip's centre comes no closer than 0.107 m to a hinge 0.447 m away,
-     while the spinner is 0.06 m wide either side of its axis: only the spinner's ends
-     can be touched, and at the start angle -4.5 nothing can (64 x 225 random-control
-     steps from the start made no contact). From 0.4 m the fingertip reaches 0.06 m of
-     the hinge and touches the spinner at every angle. At the start (0.57, 0, -4.5) the
-     fingertip is 0.2 m from the spinner.
-     Only the finger-spinner pairs collide (contype/conaffinity bits): 4 capsule-capsule
-     candidate contacts. Pyramidal friction cones, not the authors' elliptic ones: MJX's
-     jax backend simulates elliptic cones, but jax.jacfwd through its step is NaN with
-     them (every entry of A and B, in float32, even in states with no active contact),
-     which would leave iLQG without derivatives; pyramidal cones give finite Jacobians
-     that match finite differences. Solver iterations: see benchmarks/SOLVER_SETTINGS.md. -->
+     the base; the distal capsule is visual only and a fingertip capsule (r 0.03, from
+     0.13 to 0.161 m along the distal link) collides, as in the authors' model; joint
+     damping 0.05 and no joint limits (the authors'); motors with gears 3 and 1.5,
+     ctrl +-1.
+     Spinner: two capsules (r 0.04, half-length 0.09, 0.02 m either side of the hinge)
+     on a hinge with damping 0.15 (DESIGN.md; the file at commit 03530fc has 0.35) and
+     frictionloss 0.01. Angle 0: the spinner's long axis along +z.
+     Contact: the authors' very soft solimp="0 0.9 0.01" solref=".02 1" on every geom.
+     Only the finger-spinner pairs collide (contype/conaffinity bits): 4
+     capsule-capsule candidates (proximal, fingertip x cap1, cap2).
+     Deviations forced by MJX: pyramidal friction cones, not the authors' elliptic ones
+     (jax.jacfwd through MJX's elliptic-cone step is NaN in every entry of A and B,
+     even out of contact; pyramidal cones give finite Jacobians that match finite
+     differences); solver iterations 4 / ls_iterations 8, not the authors' 200 (what
+     MJX affords on CPU; benchmarks/SOLVER_SETTINGS.md); the authors' cylinder
+     decorations are left out (MJX cannot collide cylinders fully, and they only
+     decorate). -->
 <mujoco model="finger_spinner">
   <compiler angle="radian"/>
   <option timestep="0.01" gravity="0 0 0" cone="pyramidal" iterations="4" ls_iterations="8"/>
   <default>
     <joint type="hinge" axis="0 -1 0"/>
-    <geom contype="0" conaffinity="0"/>
+    <geom contype="0" conaffinity="0" solimp="0 0.9 0.01" solref=".02 1"/>
     <motor ctrllimited="true" ctrlrange="-1 1"/>
   </default>
   <worldbody>
     <light pos="0 -2 1" dir="0 1 -0.5"/>
-    <body name="proximal" pos="0 0 0">
-      <joint name="proximal" damping="0.1" limited="true" range="-1.92 1.92"/>
+    <body name="proximal" pos="-0.2 0 -0.01">
+      <joint name="proximal" ref="-1.5707963267948966" damping="0.05"/>
       <geom name="proximal" type="capsule" fromto="0 0 0 0 0 -0.17" size="0.03"
             contype="1" conaffinity="0" rgba="0.7 0.5 0.3 1"/>
       <body name="distal" pos="0 0 -0.18">
-        <joint name="distal" damping="0.1" limited="true" range="-1.92 1.92"/>
+        <joint name="distal" damping="0.05"/>
         <geom name="distal" type="capsule" fromto="0 0 0 0 0 -0.16" size="0.028"
-              contype="1" conaffinity="0" rgba="0.7 0.5 0.3 1"/>
+              rgba="0.7 0.5 0.3 1"/>
+        <geom name="fingertip" type="capsule" fromto="0 0 -0.13 0 0 -0.161" size="0.03"
+              contype="1" conaffinity="0" rgba="0.7 0.4 0.2 1"/>
       </body>
     </body>
-    <body name="spinner" pos="0.4 0 0">
+    <body name="spinner" pos="-0.2 0 -0.4">
       <joint name="hinge" damping="0.15" frictionloss="0.01"/>
       <geom name="cap1" type="capsule" size="0.04 0.09" pos="0.02 0 0"
             contype="0" conaffinity="1" rgba="0.3 0.5 0.7 1"/>

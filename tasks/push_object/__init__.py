@@ -1,22 +1,45 @@
 """Push object (the paper's Section V-C).
 
 A 3-link planar arm pushes a ball on x/y slides towards a goal (model:
-``push_object.xml``). State ``x = (q1, q2, q3, ball x, ball y, and the 5 velocities)``
+``push_object.xml``, which cites the geometry). As in the authors' models the ball
+rests on a floor with gravity on, so friction stops it when it is not pushed.
+Deviation (details and measurements in the XML): the ball keeps its x/y slides (the
+state layout below), so the floor cannot carry its weight, and its Coulomb friction
+with the floor (mu = 0.7) is the slides' dry friction ``frictionloss = mu m g =
+4.12 N``; the floor plane is visual. Measured with C MuJoCo: from 0.3 m/s the ball
+stops after about 4 mm (speed below 1e-8 m/s within 0.2 s); 64 episodes of 300
+steps of held random controls from the start move it more than 1 cm in 15 (at most
+9.9 cm). State ``x = (q1, q2, q3, ball x, ball y, and the 5 velocities)``
 in R^10; start: arm straight along +x, ball at (-0.15, 0.42) at rest (the authors');
 goal: ball at (0.25, -0.22) at rest. (The paper prints the goal as
 ``(0, 0, 0, 0.25, -0.22, 0.022, 0, 0, 0, 0)``; the 0.022 sits on a velocity whose
 weight is 0, so it changes nothing, and we use 0.)
 
-Smooth cost, the paper's Q::
+Smooth cost (iLQG and the samplers)::
 
-    l(x, u) = (x - g)' Q (x - g) + u' R u,   Q   = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 5e2, 5e2)
-    l_T(x)  = (x - g)' Q_T (x - g),          Q_T = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 0, 0)
+    l(x, u) = (x - g)' Q (x - g) + u' R u
+    l_T(x)  = (x - g)' Q_T (x - g)
 
-``R = 0.1 I`` is ours (the paper gives none; as in the cartpole).
+Inference cost (samplers only) adds, at every ``x_{t+1}``::
 
-Inference cost adds, at every ``x_{t+1}``::
+    contact_cost(x, f) = (c + 1(no arm-ball contact)) * (x - g)' Q (x - g)
 
-    contact_cost(x, f) = 1(no arm-ball contact) * (x - g)' Q (x - g)
+Cost sets (config entry ``costs``; explicit ``Q``, ``Q_T``, ``R`` entries win; ``c``
+belongs to the set):
+
+* ``"paper"`` (default): ``Q = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 5e2, 5e2)``,
+  ``Q_T = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 0, 0)``, ``c = 0`` (the paper's binary
+  term); ``R = 0.1 I`` is ours (the paper gives none; as in the cartpole).
+* ``"authors"``: the authors' final-results code as DESIGN.md records it: the
+  sampler's running cost is the state error times ``(1001 + 1(no contact))``, i.e.
+  ``c = 1000`` on top of the smooth cost's own error term; the velocity weights sit in
+  the terminal cost: ``Q = diag(0, 0, 0, 1e5, 1e5, 0, ..., 0)``,
+  ``Q_T = diag(0, 0, 0, 1e5, 1e5, 0, 0, 0, 5e2, 5e2)``; ``R = 1e-7 I``. (The position
+  and velocity weights are the paper's, moved; that reading is ours. An earlier
+  commit of theirs, ``app/tasks/par_mppi_ilqr_planar_push_2d.cpp`` at 5e774e7, has
+  other numbers: Q = diag(.., 10, 10, .., 0.1, 0.1), Q_T = diag(.., 1e3, 1e3, .., 10,
+  10), R = 0.1, and factors (1 + 1(no contact)) running, (1 + 1000 1(no contact))
+  terminal.) iLQG sees only the smooth cost, as their iLQG's own ``CostFunction``.
 
 with ``f = [d]``, the smallest signed distance between an arm capsule and the ball from
 MJX's contact arrays, and contact meaning ``d < CONTACT_TOL = 1e-3`` m (see the
@@ -41,6 +64,7 @@ import jax.numpy as jnp
 import mujoco
 
 from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
+from tasks import _costs
 
 XML = os.path.join(os.path.dirname(__file__), "push_object.xml")
 
@@ -48,9 +72,18 @@ BALL_START = (-0.15, 0.42)
 BALL_GOAL = (0.25, -0.22)
 GOAL = jnp.array([0.0, 0.0, 0.0, *BALL_GOAL, 0.0, 0.0, 0.0, 0.0, 0.0])
 X0 = jnp.array([0.0, 0.0, 0.0, *BALL_START, 0.0, 0.0, 0.0, 0.0, 0.0])
-Q = jnp.diag(jnp.array([0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 5e2, 5e2]))
-Q_T = jnp.diag(jnp.array([0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 0.0, 0.0]))
-R = 0.1 * jnp.eye(3)
+_POS = [0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 0.0, 0.0]
+_POS_VEL = [0.0, 0.0, 0.0, 1e5, 1e5, 0.0, 0.0, 0.0, 5e2, 5e2]
+COSTS = {
+    "paper": dict(Q=_POS_VEL, Q_T=_POS, R=[0.1] * 3),
+    "authors": dict(Q=_POS, Q_T=_POS_VEL, R=[1e-7] * 3),
+}
+# ``c`` of the contact term (module docstring), per cost set.
+CONTACT_OFFSET = {"paper": 0.0, "authors": 1000.0}
+# The paper's weights (module constants kept for callers that read them).
+Q = jnp.diag(jnp.array(COSTS["paper"]["Q"]))
+Q_T = jnp.diag(jnp.array(COSTS["paper"]["Q_T"]))
+R = jnp.diag(jnp.array(COSTS["paper"]["R"]))
 CONTACT_TOL = 1e-3
 SUCCESS_RADIUS = 0.04
 SUCCESS_SPEED = 0.05
@@ -66,6 +99,10 @@ def default_config() -> dict[str, Any]:
         success_hold_steps=50,
         n_substeps=1,
         init_noise=(0.05, 0.05, 0.05, 0.01, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0),
+        costs="paper",  # or "authors"; see the module docstring
+        Q=None,  # None: from the cost set; else a diagonal [10] or a 10x10 matrix
+        Q_T=None,
+        R=None,  # None, a scalar, [3] or 3x3
         defaults={
             "into": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
             "mppi": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
@@ -82,21 +119,28 @@ def default_config() -> dict[str, Any]:
     )
 
 
-state_error = quadratic_form(GOAL, Q)
-terminal_cost = quadratic_form(GOAL, Q_T)
-
-
-def running_cost(x, u):
-    return state_error(x) + u @ R.astype(u.dtype) @ u
-
-
 def in_contact(features):
     """The arm touches the ball (``features[0]``: min arm-ball distance)."""
     return features[0] < CONTACT_TOL
 
 
-def contact_cost(x, features):
-    return jnp.where(in_contact(features), 0.0, 1.0).astype(x.dtype) * state_error(x)
+def make_costs(Q, Q_T, R, offset=0.0):
+    """``(running_cost, terminal_cost, contact_cost)`` with the weights as jit constants;
+    ``offset`` is ``c`` of the contact term."""
+    state_error = quadratic_form(GOAL, Q)
+    terminal_cost = quadratic_form(GOAL, Q_T)
+
+    def running_cost(x, u):
+        return state_error(x) + u @ R.astype(u.dtype) @ u
+
+    def contact_cost(x, features):
+        factor = jnp.where(in_contact(features), offset, offset + 1.0).astype(x.dtype)
+        return factor * state_error(x)
+
+    return running_cost, terminal_cost, contact_cost
+
+
+running_cost, terminal_cost, contact_cost = make_costs(Q, Q_T, R)
 
 
 def success(x):
@@ -112,17 +156,22 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
     ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
     keep the geom names.
     """
-    config = {**default_config(), **overrides}
+    cost_config, config = _costs.split_config({**default_config(), **overrides})
+    label, w = _costs.resolve(COSTS, 10, 3, **cost_config)
+    offset = CONTACT_OFFSET[cost_config.get("costs", "paper")]
+    running, terminal, contact = make_costs(w["Q"], w["Q_T"], w["R"], offset)
     mj_model = load_mjcf(XML) if mj_model is None else mj_model
     contact_features = pair_distance_feature(mj_model, ARM_GEOMS, OBJECT_GEOMS)
 
     return Task(
         mj_model,
         name="push_object",
-        running_cost=running_cost,
-        terminal_cost=terminal_cost,
+        running_cost=running,
+        terminal_cost=terminal,
         contact_features=contact_features,
-        contact_cost=contact_cost,
+        contact_cost=contact,
+        costs=label,
+        cost_weights=dict(w, contact_offset=offset),
         success=success,
         x0=X0,
         goal=GOAL,
