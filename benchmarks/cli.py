@@ -446,6 +446,7 @@ def run_pair(
             horizon=int(task.horizon),
             dt=float(task.dt),
             num_samples=hyper.get("num_samples"),
+            costs=getattr(task, "costs", None),
             planning_time_s=batch_s * n / max_steps,
             batch_time_s=batch_s,
             num_seeds_in_batch=len(seeds),
@@ -709,6 +710,7 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
     """``"into[k=0.5,covariance=schur]"`` -> ``("into", {"k": 0.5, "covariance": "schur"})``.
 
     Values are JSON (``json.loads``); a bare identifier (``schur``) is taken as a string.
+    A bare item without ``=`` names a preset: ``into[paper]`` -> ``{"preset": "paper"}``.
     """
     m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
     if not m:
@@ -720,6 +722,17 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
     for item in split_methods(body or ""):
         key, sep, raw = item.partition("=")
         key = key.strip()
+        if not sep and _BARE.match(key):
+            # A bare word names a preset: into[paper], into[recommended].
+            from into_jax import methods
+
+            if key not in methods.presets(name):
+                parser.error(
+                    f"--methods {spec!r}: unknown preset {key!r} of {name}; "
+                    f"known: {', '.join(methods.presets(name))}"
+                )
+            overrides["preset"] = key
+            continue
         if not sep or not key:
             parser.error(f"--methods {spec!r}: expected key=value, got {item!r}")
         raw = raw.strip()
@@ -833,7 +846,8 @@ def cmd_quick(parser, args, argv) -> int:
     from benchmarks import report
     from into_jax.methods import PAPER_METHODS
 
-    args.methods = ",".join(PAPER_METHODS)  # quick stays the paper's four (CPU minutes)
+    # The paper's four, InTO twice: the recommended settings and the paper's own.
+    args.methods = ",".join(["into", "into[paper]", *PAPER_METHODS[1:]])
     args.device = jax.devices("cpu")[0]
     args.label = args.label or "cpu"
     records = _prepare_run(parser, args, argv, _standard_pairs(parser, args))

@@ -123,8 +123,15 @@ def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
             num_samples=_first(recs, "num_samples"),
             episode_steps=_first(recs, "episode_steps"),
             guard_steps=sum(int(r.get("guard_steps") or 0) for r in recs),
+            costs=_first(recs, "costs"),
         )
     return out
+
+
+def paper_reference(task: str, label: str):
+    """The paper's Table I entry for a row: plain method labels and ``NAME[paper]``."""
+    base = label[: -len("[paper]")] if label.endswith("[paper]") else label
+    return PAPER_TABLE_I.get(task, {}).get(base)
 
 
 def _order(keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
@@ -231,7 +238,7 @@ def long_table(stats: dict) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key in _order(stats):
         s = stats[key]
-        ref = PAPER_TABLE_I.get(s["task"], {}).get(s["label"])
+        ref = paper_reference(s["task"], s["label"])
         paper = (
             ["", "", ""]
             if ref is None
@@ -332,6 +339,27 @@ def _coverage(measured: Sequence[str], wanted: Sequence[str]) -> str:
     return "" if not missing else f"; not measured on {', '.join(missing)}"
 
 
+def _into_vs_mppi(get, stats: dict, into_label: str) -> list[tuple[str, str, str]]:
+    claim = f"InTO ({into_label}) beats MPPI on every task (cost), with fewer samples"
+    measured = [t for t in TASK_ORDER if get(t, into_label) and get(t, "mppi")]
+    extra = sorted({t for t, _ in stats} - set(TASK_ORDER))
+    measured += [t for t in extra if get(t, into_label) and get(t, "mppi")]
+    if not measured:
+        return [(claim, UNMEASURED, "needs InTO and MPPI on the same task")]
+    evs, ok = [], True
+    for t in measured:
+        a, b = get(t, into_label), get(t, "mppi")
+        wins = _better(a, b)
+        ka, kb = a["num_samples"], b["num_samples"]
+        fewer = ka is not None and kb is not None and ka <= kb
+        ok &= wins and fewer
+        evs.append(
+            f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
+            + ("" if wins else " (MPPI better)")
+        )
+    return [(claim, HOLDS if ok else FAILS, "; ".join(evs) + _coverage(measured, TASK_ORDER))]
+
+
 def claims(stats: dict) -> list[tuple[str, str, str]]:
     """``[(claim, verdict, evidence)]`` for the paper's qualitative claims."""
     out = []
@@ -342,7 +370,7 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
     # 1. iLQG best on cartpole.
     claim = "iLQG is best on cartpole (lowest cost)"
     il = get("cartpole", "ilqg")
-    others = [get("cartpole", m) for m in ("into", "mppi", "naive")]
+    others = [get("cartpole", m) for m in ("into", "into[paper]", "mppi", "naive")]
     others = [o for o in others if o is not None]
     if il is None or not others:
         out.append((claim, UNMEASURED, "needs cartpole with iLQG and another method"))
@@ -353,28 +381,11 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
         )
         out.append((claim, HOLDS if ok else FAILS, ev))
 
-    # 2. InTO beats MPPI on every task with fewer samples.
-    claim = "InTO beats MPPI on every task (cost), with fewer samples"
-    measured = [t for t in TASK_ORDER if get(t, "into") and get(t, "mppi")]
-    extra = sorted({t for t, _ in stats} - set(TASK_ORDER))
-    measured += [t for t in extra if get(t, "into") and get(t, "mppi")]
-    if not measured:
-        out.append((claim, UNMEASURED, "needs InTO and MPPI on the same task"))
-    else:
-        evs, ok = [], True
-        for t in measured:
-            a, b = get(t, "into"), get(t, "mppi")
-            wins = _better(a, b)
-            ka, kb = a["num_samples"], b["num_samples"]
-            fewer = ka is not None and kb is not None and ka <= kb
-            ok &= wins and fewer
-            evs.append(
-                f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
-                + ("" if wins else " (MPPI better)")
-            )
-        out.append(
-            (claim, HOLDS if ok else FAILS, "; ".join(evs) + _coverage(measured, TASK_ORDER))
-        )
+    # 2. InTO beats MPPI on every task with fewer samples (for each InTO row present:
+    # the default "into" and the paper's settings "into[paper]").
+    into_labels = [m for m in ("into", "into[paper]") if any(lab == m for _, lab in stats)]
+    for into_label in into_labels or ["into"]:
+        out += _into_vs_mppi(get, stats, into_label)
 
     # 3. iLQG fails the three contact tasks; 4. naive fails push and obstacle avoidance.
     for method, wanted, claim in (
@@ -409,13 +420,14 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
         )
 
     # 6. InTO 100 % on all four tasks.
-    claim = "InTO reaches 100 % success on all four tasks"
-    measured = [t for t in TASK_ORDER if get(t, "into")]
-    if not measured:
-        out.append((claim, UNMEASURED, "needs InTO results"))
-    else:
-        ok = all(get(t, "into")["success_rate"] == 100.0 for t in measured)
-        ev = ", ".join(f"{t}: {get(t, 'into')['success_rate']:.0f} %" for t in measured)
+    for into_label in into_labels or ["into"]:
+        claim = f"InTO ({into_label}) reaches 100 % success on all four tasks"
+        measured = [t for t in TASK_ORDER if get(t, into_label)]
+        if not measured:
+            out.append((claim, UNMEASURED, "needs InTO results"))
+            continue
+        ok = all(get(t, into_label)["success_rate"] == 100.0 for t in measured)
+        ev = ", ".join(f"{t}: {get(t, into_label)['success_rate']:.0f} %" for t in measured)
         out.append((claim, HOLDS if ok else FAILS, ev + _coverage(measured, TASK_ORDER)))
     return out
 
@@ -433,6 +445,9 @@ def _settings_line(stats: dict, manifest: dict | None) -> str:
     bits = [f"episodes per entry: {', '.join(map(str, seeds))}"]
     if budgets:
         bits.append(f"episode budget (steps): {', '.join(map(str, budgets))}")
+    costs = sorted({str(s["costs"]) for s in stats.values() if s.get("costs")})
+    if costs:
+        bits.append(f"cost set: {', '.join(costs)}")
     if manifest:
         bits.append(f"label: {manifest.get('label')}")
         if manifest.get("device_kind"):

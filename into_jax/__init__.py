@@ -9,6 +9,10 @@ Public API::
     result = episode(task.x0, jax.random.PRNGKey(0))
 """
 
+from into_jax._mjx_import import import_mjx_quietly
+
+import_mjx_quietly()  # before any module below imports mujoco.mjx
+
 from into_jax import (
     adaptive,
     derivatives,

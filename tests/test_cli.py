@@ -194,6 +194,18 @@ def test_deterministic(base_run, tmp_path, monkeypatch):
             ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--devices", "99"],
             "--devices",
         ),
+        (["--tasks", "cartpole", "--methods", "into[bogus]", "--seeds", "1"], "unknown preset"),
+        (["--tasks", "cartpole", "--methods", "mppi[recommended]", "--seeds", "1"], "preset"),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1"]
+            + ["--set", 'task.costs="bogus"'],
+            "costs:",
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--set", "task.Q=[1,2]"],
+            "Q:",
+        ),
+        (["--tasks", "cartpole", "--methods", "into[lamda_=0.1]", "--seeds", "1"], "lamda_"),
     ],
 )
 def test_bad_args_exit_2(argv, message, tmp_path, capsys):
@@ -217,6 +229,39 @@ def test_set_is_json_not_eval():
         cli.parse_sets(parser, ["into.k=__import__('os').getcwd()"], ["into"])
     name, over = cli.parse_method_spec(parser, "into[k=0.5,covariance=schur]", ["into"])
     assert (name, over) == ("into", {"k": 0.5, "covariance": "schur"})
+    # A bare word is a preset.
+    assert cli.parse_method_spec(parser, "into[paper]", ["into"]) == ("into", {"preset": "paper"})
+    assert cli.parse_method_spec(parser, "into[paper,k=0.5]", ["into"]) == (
+        "into",
+        {"preset": "paper", "k": 0.5},
+    )
+
+
+def test_into_paper_preset_is_the_papers_settings_exactly():
+    import tasks
+    from into_jax import methods
+
+    paper = {
+        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
+        "finger_spinner": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
+        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
+        "obstacle_avoidance": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
+    }
+    for name, expected in paper.items():
+        task = tasks.get(name)
+        assert methods.hyperparameters("into", task, preset="paper") == expected
+        # Overrides win over the preset; the default preset adds only its overlay.
+        assert methods.hyperparameters("into", task, preset="paper", k=0.5)["k"] == 0.5
+        default = methods.hyperparameters("into", task)
+        overlay = methods.RECOMMENDED.get("into", {})
+        if methods.DEFAULT_PRESET.get("into") == "recommended":
+            assert default == {**expected, **overlay}
+        else:
+            assert default == expected
+    with pytest.raises(ValueError, match="preset"):
+        methods.hyperparameters("mppi", tasks.get("cartpole"), preset="recommended")
+    with pytest.raises(TypeError, match="into: unexpected hyperparameter 'lamda_'; valid: "):
+        methods.make_controller("into", tasks.get("cartpole"), lamda_=0.1)
 
 
 def test_ablation_variants():
