@@ -48,9 +48,13 @@ def names() -> list[str]:
 # "recommended" overlays, for the methods that have one, the settings measured to work
 # beyond the paper (benchmarks/FIDELITY.md). A method without a recommendation has
 # only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
-RECOMMENDED: dict[str, dict[str, Any]] = {}
+# PAPER_VALUES holds the paper's value of every key a recommendation sets, so that the
+# settings of either preset, passed back as overrides, give the same controller.
+RECOMMENDED: dict[str, dict[str, Any]] = {"into": {"candidates": True}}
+PAPER_VALUES: dict[str, dict[str, Any]] = {"into": {"candidates": False}}
 PRESETS: tuple[str, ...] = ("paper", "recommended")
-DEFAULT_PRESET: dict[str, str] = {}
+DEFAULT_PRESET: dict[str, str] = {"into": "recommended"}
+assert all(RECOMMENDED[m].keys() == PAPER_VALUES[m].keys() for m in RECOMMENDED)
 
 
 def presets(method: str) -> tuple[str, ...]:
@@ -69,9 +73,10 @@ def hyperparameters(
 ) -> dict[str, Any]:
     """The settings ``make_controller(method, task, preset=..., **overrides)`` uses.
 
-    ``preset="paper"``: the task's table of the paper's settings; ``"recommended"``:
+    ``preset="paper"``: the task's table of the paper's settings (with the paper's
+    value of each key a recommendation sets, :data:`PAPER_VALUES`); ``"recommended"``:
     those with the method's recommended overlay (:data:`RECOMMENDED`); ``None``: the
-    method's default preset. Keyword overrides win over both.
+    method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides win over both.
     """
     _check_method(method)
     name = DEFAULT_PRESET.get(method, "paper") if preset is None else preset
@@ -79,7 +84,7 @@ def hyperparameters(
         raise ValueError(
             f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
         )
-    overlay = RECOMMENDED.get(method, {}) if name == "recommended" else {}
+    overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
     return {**task.defaults.get(method, {}), **overlay, **overrides}
 
 

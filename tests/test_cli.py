@@ -249,15 +249,21 @@ def test_into_paper_preset_is_the_papers_settings_exactly():
     }
     for name, expected in paper.items():
         task = tasks.get(name)
-        assert methods.hyperparameters("into", task, preset="paper") == expected
-        # Overrides win over the preset; the default preset adds only its overlay.
+        # The paper's values, with the paper's (off) value of what the recommendation adds.
+        assert methods.hyperparameters("into", task, preset="paper") == {
+            **expected,
+            "candidates": False,
+        }
+        # Overrides win over the preset; the recommended preset adds only its overlay.
         assert methods.hyperparameters("into", task, preset="paper", k=0.5)["k"] == 0.5
-        default = methods.hyperparameters("into", task)
-        overlay = methods.RECOMMENDED.get("into", {})
-        if methods.DEFAULT_PRESET.get("into") == "recommended":
-            assert default == {**expected, **overlay}
-        else:
-            assert default == expected
+        assert methods.hyperparameters("into", task, preset="recommended") == {
+            **expected,
+            **methods.RECOMMENDED["into"],
+        }
+        # Either preset's settings, passed back as overrides, give the same settings.
+        for preset in methods.presets("into"):
+            params = methods.hyperparameters("into", task, preset=preset)
+            assert methods.hyperparameters("into", task, **params) == params
     with pytest.raises(ValueError, match="preset"):
         methods.hyperparameters("mppi", tasks.get("cartpole"), preset="recommended")
     with pytest.raises(TypeError, match="into: unexpected hyperparameter 'lamda_'; valid: "):

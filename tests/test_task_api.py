@@ -87,7 +87,8 @@ CONTACT_MATRIX = [(n, m) for n in tasks.names() if n != "cartpole" for m in ("in
 def test_controllers_run_every_contact_task(name, method):
     """A few jitted MPC steps: finite controls of the right shape (small settings)."""
     task = tasks.get(name, horizon=5)
-    ctrl = into_jax.make_controller(method, task, num_samples=2)
+    # K = 3: InTO's default counts two zero-noise candidates among its samples.
+    ctrl = into_jax.make_controller(method, task, num_samples=3)
 
     @fast_jit
     def step(state, x, key):
