@@ -27,6 +27,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from into_jax import small_linalg
 from into_jax.derivatives import CostDerivatives
 
 BOX_QP_ITERATIONS = 8
@@ -61,7 +62,7 @@ def _masked_cholesky(H: jax.Array, free: jax.Array) -> jax.Array:
     """Cholesky of ``H`` restricted to ``free`` (identity on the clamped block)."""
     both = free[:, None] & free[None, :]
     eye = jnp.eye(H.shape[0], dtype=H.dtype)
-    return jnp.linalg.cholesky(jnp.where(both, H, eye))
+    return small_linalg.cholesky(jnp.where(both, H, eye))
 
 
 def box_qp(
@@ -89,7 +90,7 @@ def box_qp(
         grad = g + H @ x
         free = ~clamped_set(x)
         L = _masked_cholesky(H, free)
-        direction = -jax.scipy.linalg.cho_solve((L, True), jnp.where(free, grad, 0.0))
+        direction = -small_linalg.cho_solve(L, jnp.where(free, grad, 0.0))
         direction = jnp.where(free, direction, 0.0)
         candidates = jnp.clip(x + _BOX_QP_STEPS[:, None].astype(x.dtype) * direction, lower, upper)
         values = jax.vmap(objective)(candidates)
@@ -132,12 +133,12 @@ def backward_pass(
         Quu_reg = 0.5 * (Quu_reg + Quu_reg.T)
         Qux_reg = lux + B_t.T @ Vxx_reg @ A_t
 
-        L_full = jnp.linalg.cholesky(Quu_reg)
+        L_full = small_linalg.cholesky(Quu_reg)
         pd = jnp.all(jnp.isfinite(L_full))
         # With a non-PD Quu the QP is meaningless; solve with identity instead and flag.
         H = jnp.where(pd, Quu_reg, jnp.eye(Quu_reg.shape[0], dtype=Quu_reg.dtype))
         k, free, L = box_qp(H, Qu, lo, hi, jnp.zeros_like(Qu))
-        K = -jax.scipy.linalg.cho_solve((L, True), jnp.where(free[:, None], Qux_reg, 0.0))
+        K = -small_linalg.cho_solve(L, jnp.where(free[:, None], Qux_reg, 0.0))
         K = jnp.where(free[:, None], K, 0.0)
 
         Vx_new = Qx + K.T @ Quu @ k + K.T @ Qu + Qux.T @ k
