@@ -18,6 +18,10 @@ clamped ones). The value update uses the unregularised ``Quu``/``Qux``::
 
 A pass fails (and iLQG raises ``mu``) when a regularised ``Quu`` is not positive
 definite or anything is non-finite.
+
+Every factorisation and solve is on ``nu x nu`` matrices and goes through
+:mod:`into_jax.small_linalg` (unrolled arithmetic for ``nu <= 4``, no library call
+per tiny matrix).
 """
 
 from __future__ import annotations
@@ -78,6 +82,22 @@ def box_qp(
       ``(x [n], free [n] bool, L)`` with ``L`` the Cholesky factor of ``H`` on the free set.
       Without active bounds the first Newton step is exact: ``x = -H^-1 g``.
     """
+    x, free, L, _ = _box_qp(H, g, lower, upper, x0)
+    return x, free, L
+
+
+def _box_qp(H, g, lower, upper, x0):
+    """:func:`box_qp` that also returns the number of projected-Newton iterations run.
+
+    Each iteration fixes the clamped set ``C`` (at a bound, gradient pointing out),
+    takes the Newton step on the free rows and a projected line search over
+    ``_BOX_QP_STEPS``. It stops early, before ``BOX_QP_ITERATIONS``, once the whole
+    Newton step was taken, stayed inside the box and left ``C`` unchanged: then the
+    free gradient is zero and the clamped rows keep their outward gradients, the KKT
+    conditions of this convex QP, so further iterations would only move ``x`` by
+    rounding. Typical backward-pass steps stop after one iteration (no bound active)
+    or two (saturated control: the second finds every row clamped, a zero step).
+    """
 
     def objective(x):
         return 0.5 * x @ H @ x + g @ x
@@ -86,19 +106,38 @@ def box_qp(
         grad = g + H @ x
         return ((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0))
 
-    def body(_, x):
+    def cond(carry):
+        i, _, _, done = carry
+        return (i < BOX_QP_ITERATIONS) & ~done
+
+    def body(carry):
+        i, x, clamped, _ = carry
         grad = g + H @ x
-        free = ~clamped_set(x)
+        free = ~clamped
         L = _masked_cholesky(H, free)
         direction = -small_linalg.cho_solve(L, jnp.where(free, grad, 0.0))
         direction = jnp.where(free, direction, 0.0)
         candidates = jnp.clip(x + _BOX_QP_STEPS[:, None].astype(x.dtype) * direction, lower, upper)
         values = jax.vmap(objective)(candidates)
-        return candidates[jnp.argmin(values)]
+        best = jnp.argmin(values)
+        x_new = candidates[best]
+        clamped_new = clamped_set(x_new)
+        newton = x + direction
+        done = (
+            (best == 0)
+            & jnp.all((newton >= lower) & (newton <= upper))
+            & jnp.all(clamped_new == clamped)
+        )
+        return i + 1, x_new, clamped_new, done
 
-    x = jax.lax.fori_loop(0, BOX_QP_ITERATIONS, body, jnp.clip(x0, lower, upper))
-    free = ~clamped_set(x)
-    return x, free, _masked_cholesky(H, free)
+    x = jnp.clip(x0, lower, upper)
+    # A while loop with a fixed maximum trip count: same iterates as the former
+    # fixed 8-iteration fori_loop up to the early exit (under vmap it runs until
+    # every member is done, selecting per member).
+    init = (jnp.zeros((), jnp.int32), x, clamped_set(x), jnp.zeros((), bool))
+    iterations, x, clamped, _ = jax.lax.while_loop(cond, body, init)
+    free = ~clamped
+    return x, free, _masked_cholesky(H, free), iterations
 
 
 def backward_pass(
