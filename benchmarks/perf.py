@@ -21,7 +21,9 @@ Every figure is the median of ``--repeats`` calls after one warm-up call (episod
 ``--episode-repeats``), timed with ``block_until_ready``; compile time is
 ``lower().compile()`` wall time. ``--out`` is rewritten (atomically) after every
 row, so a run cut off by a time limit keeps what it measured; ``--resume`` skips
-rows already in ``--out``.
+rows already in ``--out``. ``--json`` writes, at the end, a summary for CI: the
+versions, each row's median and compile time, and the printed ratios as numbers
+(:func:`summary`).
 """
 
 from __future__ import annotations
@@ -174,27 +176,51 @@ def _ints(text: str) -> list[int]:
 
 
 def _write(path, meta, rows):
+    _write_json(path, dict(meta=meta, rows=rows))
+
+
+def _write_json(path, obj) -> None:
     from benchmarks.cli import atomic_write
 
-    atomic_write(Path(path), json.dumps(dict(meta=meta, rows=rows), indent=1) + "\n")
+    atomic_write(Path(path), json.dumps(obj, indent=1) + "\n")
 
 
-def ratios(rows: list[dict]) -> list[str]:
-    """Side-by-side ratios of one run: sampler / floor, InTO / paper, S seeds / 1 seed."""
+def ratio_values(rows: list[dict]) -> list[dict]:
+    """The ratios of one run as ``dict(task, name, value, text)``; ``text`` is the line
+    :func:`ratios` prints. Names: ``sampler/floor K=.. T=..``, ``backward pass/rollout``,
+    ``mpc step: M/paper`` (paper's time over ours: > 1 is faster), ``M S seeds/1 seed``."""
     out = []
     by = {(r["task"], r["what"], r["K"], r["T"]): r for r in rows}
+
+    def add(task, name, value, text):
+        out.append(dict(task=task, name=name, value=value, text=text))
+
     for (task, what, K, T), r in by.items():
         if what == "sampler step":
             f = by.get((task, "floor: bare steps", K, T))
             if f:
-                out.append(
-                    f"{task}: sampler step / floor at K={K}, T={T}: "
-                    f"{r['median_s'] / f['median_s']:.2f}x"
+                v = r["median_s"] / f["median_s"]
+                add(
+                    task,
+                    f"sampler/floor K={K} T={T}",
+                    v,
+                    f"{task}: sampler step / floor at K={K}, T={T}: {v:.2f}x",
                 )
+        if what == "backward pass":
+            # The iLQG pieces' rollout: one trajectory at the same T (issue 13's
+            # GPU target is at most 0.25x).
+            f = by.get((task, "rollout", K, T))
+            if f:
+                v = r["median_s"] / f["median_s"]
+                add(task, "backward pass/rollout", v, f"{task}: backward pass / rollout: {v:.2f}x")
         if what.startswith("mpc step: ") and r.get("paper_s"):
-            out.append(
+            v = r["paper_s"] / r["median_s"]
+            add(
+                task,
+                f"{what}/paper",
+                v,
                 f"{task}: {what} {1e3 * r['median_s']:.2f} ms vs the paper's "
-                f"{1e3 * r['paper_s']:.2f} ms per step: {r['paper_s'] / r['median_s']:.2f}x faster"
+                f"{1e3 * r['paper_s']:.2f} ms per step: {v:.2f}x faster",
             )
         if what.startswith("episodes: ") and r.get("seeds", 1) > 1:
             one = [
@@ -206,11 +232,33 @@ def ratios(rows: list[dict]) -> list[str]:
                 and q["what"].startswith("episodes: ")
             ]
             if one:
-                out.append(
+                v = r["median_s"] / one[0]["median_s"]
+                add(
+                    task,
+                    f"{r['method']} {r['seeds']} seeds/1 seed",
+                    v,
                     f"{task}: {r['method']} {r['seeds']} seeds / 1 seed "
-                    f"({r['episode_steps']} steps): {r['median_s'] / one[0]['median_s']:.2f}x"
+                    f"({r['episode_steps']} steps): {v:.2f}x",
                 )
     return out
+
+
+def ratios(rows: list[dict]) -> list[str]:
+    """Side-by-side ratios of one run: sampler / floor, backward pass / rollout, InTO /
+    paper, S seeds / 1 seed."""
+    return [r["text"] for r in ratio_values(rows)]
+
+
+def summary(meta: dict, rows: list[dict]) -> dict:
+    """The ``--json`` summary: versions, every row's median and compile time, the ratios."""
+    return dict(
+        meta=meta,
+        rows=[
+            {k: r.get(k) for k in ("task", "what", "K", "T", "seeds", "median_s", "compile_s")}
+            for r in rows
+        ],
+        ratios=[{k: v for k, v in r.items() if k != "text"} for r in ratio_values(rows)],
+    )
 
 
 def plot(rows: list[dict], folder) -> list[Path]:
@@ -277,6 +325,7 @@ def main(argv=None):
     p.add_argument("--resume", action="store_true", help="skip rows already in --out")
     p.add_argument("--plot", default=None, help="folder for the scaling PNGs")
     p.add_argument("--pieces", action="store_true", help="also time the iLQG pieces")
+    p.add_argument("--json", default=None, help="write a summary (medians, ratios) here")
     a = p.parse_args(argv)
     import importlib.metadata
 
@@ -392,6 +441,8 @@ def main(argv=None):
         )
     for line in ratios(rows):
         print(line)
+    if a.json:
+        _write_json(a.json, summary(meta, rows))
     if a.plot:
         for path in plot(rows, a.plot):
             print(f"wrote {path}")

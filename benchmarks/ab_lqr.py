@@ -1,0 +1,122 @@
+"""Before/after timing of ``into_jax/lqr.py`` revisions in one process.
+
+    python -m benchmarks.ab_lqr --revs 4f84b4e,438b267,worktree --repeats 20 --rounds 5
+
+Each revision's ``into_jax/lqr.py`` (``git show REV:into_jax/lqr.py``; ``worktree``:
+the file on disk) is loaded as its own module; the rest of the package (including
+``small_linalg``) is the working tree's. For each revision this times, on the task's
+own inputs of :func:`benchmarks.perf.ilqg_pieces`, the backward pass alone and, with
+``--solve``, one ``ilqg.solve`` iteration (``ilqg``'s ``lqr`` swapped for that module
+while tracing). All programs compile first; the timing then interleaves the
+revisions for ``--rounds`` rounds of ``--repeats`` calls each, so that load drift on
+a shared machine hits every revision alike. Printed: the median of all calls per
+revision and its ratio to the first revision; ``--out`` writes them as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_lqr(rev: str):
+    """``into_jax/lqr.py`` at ``rev`` as a fresh module."""
+    if rev == "worktree":
+        source = (ROOT / "into_jax" / "lqr.py").read_text()
+    else:
+        source = subprocess.run(
+            ["git", "show", f"{rev}:into_jax/lqr.py"],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+    name = f"_lqr_at_{rev.replace('-', '_')}"
+    spec = importlib.util.spec_from_loader(name, loader=None)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclass/NamedTuple machinery looks modules up
+    exec(compile(source, f"lqr.py@{rev}", "exec"), module.__dict__)
+    return module
+
+
+def programs(task, lqr_module, solve: bool):
+    """Compiled (name -> (callable, args)) for one lqr revision."""
+    from into_jax import derivatives, ilqg
+    from into_jax.rollout import rollout
+
+    T = task.horizon
+    U = jnp.zeros((T, task.nu))
+    X = rollout(task, task.x0, U).X
+    lin = derivatives.linearize(task, X, U)
+    cd = derivatives.quadratize(task, X, U)
+    lo, hi = task.u_lower - U, task.u_upper - U
+    out = {}
+    # Inputs as arguments (not closed-over constants) so XLA cannot fold anything.
+    bp = jax.jit(lambda *a: lqr_module.backward_pass(*a).k)
+    bp_args = (lin.A, lin.B, cd, jnp.asarray(1e-6), lo, hi)
+    out["backward pass"] = (bp.lower(*bp_args).compile(), bp_args)
+    if solve:
+        params = ilqg.make_params(iterations=1)
+        saved = ilqg.lqr
+        ilqg.lqr = lqr_module  # ilqg calls lqr.backward_pass at trace time
+        try:
+            fn = jax.jit(lambda U: ilqg.solve(task, task.x0, U, params).U)
+            out["ilqg.solve, 1 iteration"] = (fn.lower(U).compile(), (U,))
+        finally:
+            ilqg.lqr = saved
+    return out
+
+
+def main(argv=None):
+    import tasks
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--revs", default="4f84b4e,worktree")
+    p.add_argument("--task", default="cartpole")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--solve", action="store_true", help="also one ilqg.solve iteration")
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    task = tasks.get(a.task)
+    revs = [r for r in a.revs.split(",") if r]
+    compiled = {}
+    for rev in revs:
+        t0 = time.perf_counter()
+        compiled[rev] = programs(task, load_lqr(rev), a.solve)
+        for fn, args in compiled[rev].values():
+            jax.block_until_ready(fn(*args))  # warm-up call
+        print(f"{rev}: compiled in {time.perf_counter() - t0:.1f} s", flush=True)
+    times = {(rev, name): [] for rev in revs for name in compiled[rev]}
+    for _ in range(a.rounds):
+        for rev in revs:
+            for name, (fn, args) in compiled[rev].items():
+                for _ in range(a.repeats):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(fn(*args))
+                    times[(rev, name)].append(time.perf_counter() - t0)
+    medians = {key: statistics.median(v) for key, v in times.items()}
+    rows = []
+    for (rev, name), m in medians.items():
+        base = medians[(revs[0], name)]
+        rows.append(
+            dict(rev=rev, what=name, median_s=m, vs_first=m / base, calls=len(times[(rev, name)]))
+        )
+        print(f"| {a.task} | {name} | {rev} | {1e3 * m:.3f} ms | {m / base:.2f}x of {revs[0]} |")
+    if a.out:
+        Path(a.out).write_text(json.dumps(dict(task=a.task, rows=rows), indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
