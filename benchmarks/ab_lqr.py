@@ -10,7 +10,9 @@ own inputs of :func:`benchmarks.perf.ilqg_pieces`, the backward pass alone and, 
 while tracing). All programs compile first; the timing then interleaves the
 revisions for ``--rounds`` rounds of ``--repeats`` calls each, so that load drift on
 a shared machine hits every revision alike. Printed: the median of all calls per
-revision and its ratio to the first revision; ``--out`` writes them as JSON.
+revision, its ratio to the first revision and to one rollout (the
+revision-independent reference, timed in the same rounds); ``--out`` writes them as
+JSON.
 """
 
 from __future__ import annotations
@@ -91,16 +93,23 @@ def main(argv=None):
     a = p.parse_args(argv)
     task = tasks.get(a.task)
     revs = [r for r in a.revs.split(",") if r]
-    compiled = {}
+    from into_jax.rollout import rollout
+
+    # A revision-independent reference, timed in the same rounds: the iLQG pieces'
+    # single rollout, for the backward pass / rollout ratio of each revision.
+    U0 = jnp.zeros((task.horizon, task.nu))
+    ref = jax.jit(lambda U: rollout(task, task.x0, U).smooth_cost).lower(U0).compile()
+    jax.block_until_ready(ref(U0))  # warm-up call
+    compiled = {"rollout": {"rollout": (ref, (U0,))}}
     for rev in revs:
         t0 = time.perf_counter()
         compiled[rev] = programs(task, load_lqr(rev), a.solve)
         for fn, args in compiled[rev].values():
             jax.block_until_ready(fn(*args))  # warm-up call
         print(f"{rev}: compiled in {time.perf_counter() - t0:.1f} s", flush=True)
-    times = {(rev, name): [] for rev in revs for name in compiled[rev]}
+    times = {(rev, name): [] for rev in compiled for name in compiled[rev]}
     for _ in range(a.rounds):
-        for rev in revs:
+        for rev in compiled:
             for name, (fn, args) in compiled[rev].items():
                 for _ in range(a.repeats):
                     t0 = time.perf_counter()
@@ -108,14 +117,29 @@ def main(argv=None):
                     times[(rev, name)].append(time.perf_counter() - t0)
     medians = {key: statistics.median(v) for key, v in times.items()}
     rows = []
+    roll = medians[("rollout", "rollout")]
+    print(f"| {a.task} | rollout (reference) | - | {1e3 * roll:.3f} ms | |")
     for (rev, name), m in medians.items():
+        if rev == "rollout":
+            continue
         base = medians[(revs[0], name)]
         rows.append(
-            dict(rev=rev, what=name, median_s=m, vs_first=m / base, calls=len(times[(rev, name)]))
+            dict(
+                rev=rev,
+                what=name,
+                median_s=m,
+                vs_first=m / base,
+                vs_rollout=m / roll,
+                calls=len(times[(rev, name)]),
+            )
         )
-        print(f"| {a.task} | {name} | {rev} | {1e3 * m:.3f} ms | {m / base:.2f}x of {revs[0]} |")
+        print(
+            f"| {a.task} | {name} | {rev} | {1e3 * m:.3f} ms | {m / base:.2f}x of {revs[0]} "
+            f"| {m / roll:.2f}x rollout |"
+        )
     if a.out:
-        Path(a.out).write_text(json.dumps(dict(task=a.task, rows=rows), indent=1) + "\n")
+        out = dict(task=a.task, rollout_s=roll, rows=rows)
+        Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":
