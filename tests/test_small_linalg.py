@@ -269,23 +269,34 @@ def _lq_problem(rng, nu, T=12, nx=4, lu_scale=1.0):
     return A, B, cost, lo, -lo
 
 
+# A 12-step Riccati recursion: float32 rounding accumulates over the steps, hence
+# f32's looser bounds (observed worst: 7e-5 relative on a small K entry at nu = 3).
+BACKWARD_TOL = {"x64": (1e-9, 1e-11), "f32": (1e-4, 1e-5)}
+
+
+@pytest.mark.parametrize("prec", ["x64", "f32"])
 @pytest.mark.parametrize("nu", [1, 2, 3, 5])
-def test_backward_pass_x64_matches_library_reference(nu):
+def test_backward_pass_matches_library_reference(nu, prec):
+    dtype = PRECISIONS[prec][0]
+    rtol, atol = BACKWARD_TOL[prec]
     rng = np.random.default_rng(20 + nu)
-    with jax.enable_x64(True):
+    with jax.enable_x64(prec == "x64"):
         new = fast_jit(lqr.backward_pass)
         ref = fast_jit(ref_backward_pass)
-        A, B, cost, lo, hi = jax.tree.map(jnp.asarray, _lq_problem(rng, nu))
-        mu = jnp.asarray(1e-3)
+        A, B, cost, lo, hi = jax.tree.map(
+            lambda a: jnp.asarray(a, dtype if a.dtype != bool else bool), _lq_problem(rng, nu)
+        )
+        mu = jnp.asarray(1e-3, dtype)
         bp, bp_ref = new(A, B, cost, mu, lo, hi), ref(A, B, cost, mu, lo, hi)
+        assert bp.k.dtype == dtype
         assert bool(bp.success) and bool(bp_ref.success)
         assert 0 < int(jnp.sum(~bp.free)) < bp.free.size  # some clamped, some free
         np.testing.assert_array_equal(bp.free, bp_ref.free)
         for name in ("k", "K", "Quu", "Qux", "Qxx", "expected"):
             np.testing.assert_allclose(
-                getattr(bp, name), getattr(bp_ref, name), rtol=1e-9, atol=1e-11, err_msg=name
+                getattr(bp, name), getattr(bp_ref, name), rtol=rtol, atol=atol, err_msg=name
             )
         # A non-PD control Hessian at one step fails the pass in both.
-        bad = cost._replace(luu=cost.luu.at[4].set(-10.0 * jnp.eye(nu)))
+        bad = cost._replace(luu=cost.luu.at[4].set(-10.0 * jnp.eye(nu, dtype=dtype)))
         assert not bool(new(A, B, bad, mu, lo, hi).success)
         assert not bool(ref(A, B, bad, mu, lo, hi).success)
