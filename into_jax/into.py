@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from into_jax import adaptive, sampler, temperature
+from into_jax import adaptive, sampler, small_linalg, temperature
 from into_jax import ilqg as ilqg_lib
 from into_jax.controller import (
     Controller,
@@ -141,7 +141,8 @@ def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: str):
         Qxu = jnp.swapaxes(result.Qux, -1, -2)
         H = H - result.Qux @ jnp.linalg.solve(Qxx, Qxu)
     H = 0.5 * (H + jnp.swapaxes(H, -1, -2))
-    pd = jnp.all(jnp.isfinite(jnp.linalg.cholesky(H)))
+    # Unrolled for nu <= 4: no LAPACK call (see into_jax.small_linalg and PERF.md §7).
+    pd = jnp.all(jnp.isfinite(small_linalg.cholesky(H)))
     return H / beta, pd & result.backward_pass_ok
 
 
