@@ -34,7 +34,7 @@ from into_jax.controller import (
     make_init,
     shift_plan,
 )
-from into_jax.rollout import rollout, rollout_feedback
+from into_jax.rollout import Trajectory, rollout, rollout_feedback
 from into_jax.task import Task
 
 # The authors' line-search steps: alpha_j = 1.1^(-j^2), j = 0..9.
@@ -58,6 +58,11 @@ class ILQGResult(NamedTuple):
       accepted: at least one step was accepted.
       backward_pass_ok: the last backward pass found every ``Quu`` positive definite.
       nonfinite: a NaN/Inf derivative or cost was met (and guarded).
+      trajectory: the :class:`~into_jax.rollout.Trajectory` of ``U`` (states, costs
+        and contact terms, so its inference cost needs no second rollout).
+      nominal: the trajectory of the (clipped) warm start.
+      extra: trajectories of the open-loop plans passed as ``solve(..., extra=V)``,
+        rolled out in the same batch as the line search (``None`` without them).
     """
 
     U: jax.Array
@@ -75,6 +80,9 @@ class ILQGResult(NamedTuple):
     accepted: jax.Array
     backward_pass_ok: jax.Array
     nonfinite: jax.Array
+    trajectory: Trajectory
+    nominal: Trajectory
+    extra: Trajectory | None = None
 
 
 class ILQGParams(NamedTuple):
@@ -140,7 +148,13 @@ def _safe_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
 
 
-def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = None) -> ILQGResult:
+def solve(
+    task: Task,
+    x0: jax.Array,
+    U: jax.Array,
+    params: ILQGParams | None = None,
+    extra: jax.Array | None = None,
+) -> ILQGResult:
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
     Args:
@@ -148,6 +162,11 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
       x0: initial state ``[nx]``.
       U: warm start ``[T, nu]``; clipped to the control bounds.
       params: hyperparameters from :func:`make_params`.
+      extra: optional open-loop plans ``[M, T, nu]`` that do not depend on iLQG
+        (e.g. a sampler's noisy samples). They are rolled out in the same ``vmap`` as
+        the line search, one batch of ``len(alphas) + M`` rollouts instead of two
+        sequential batches; their trajectories are ``result.extra``. (With
+        ``iterations > 1`` every iteration rolls them out again; the last one is kept.)
 
     Returns:
       An :class:`ILQGResult`. ``U`` is always finite: a step whose rollout is not
@@ -164,6 +183,10 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
 
     U = jnp.clip(jnp.where(jnp.isfinite(U), U, 0.0).astype(dtype), lower, upper)
     traj = rollout(task, x0, U)
+
+    def _batch(plans):
+        return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, plans)
+
     cost0 = _safe_cost(traj.smooth_cost)
     zeros_bp = lqr.BackwardPass(
         k=jnp.zeros((T, nu), dtype),
@@ -188,7 +211,19 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
         nonfinite=~jnp.isfinite(traj.smooth_cost),
         bp=zeros_bp,
         expected_reduction=jnp.zeros((), dtype),
+        traj=traj,
     )
+    n_alpha = len(params.alphas)
+    if extra is not None:
+        extra = jnp.asarray(extra, dtype)
+        if extra.ndim != 3 or extra.shape[1:] != (T, nu):
+            raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
+        init["extra"] = jax.tree.map(
+            lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(lambda: _batch(extra))
+        )
+        # Open-loop members of the forward-pass batch: zero gains, no step.
+        zeros_K = jnp.zeros((extra.shape[0], T, nu, nx), dtype)
+        zeros_k = jnp.zeros((extra.shape[0], T, nu), dtype)
 
     def iteration(s):
         lin = derivatives.linearize(task, s["X"], s["U"])
@@ -214,10 +249,25 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
 
         _, mu, dmu, bp = jax.lax.while_loop(bp_cond, bp_body, (0, mu, dmu, zeros_bp))
 
-        # Forward pass: all line-search steps at once.
-        trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
-            task, x0, s["U"], s["X"], bp.K, bp.k, alphas
-        )
+        # Forward pass: all line-search steps at once (and the extra plans, open loop,
+        # in the same batch: one sequential pass over the horizon instead of two).
+        if extra is None:
+            trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
+                task, x0, s["U"], s["X"], bp.K, bp.k, alphas
+            )
+        else:
+            M = extra.shape[0]
+            both = jax.vmap(rollout_feedback, in_axes=(None, None, 0, 0, 0, 0, 0))(
+                task,
+                x0,
+                jnp.concatenate([jnp.broadcast_to(s["U"], (n_alpha, T, nu)), extra]),
+                jnp.broadcast_to(s["X"], (n_alpha + M, T + 1, nx)),
+                jnp.concatenate([jnp.broadcast_to(bp.K, (n_alpha, T, nu, nx)), zeros_K]),
+                jnp.concatenate([jnp.broadcast_to(bp.k, (n_alpha, T, nu)), zeros_k]),
+                jnp.concatenate([alphas, jnp.zeros((M,), dtype)]),
+            )
+            trajs = jax.tree.map(lambda a: a[:n_alpha], both)
+            extra_trajs = jax.tree.map(lambda a: a[n_alpha:], both)
         costs = _safe_cost(trajs.smooth_cost)
         expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
         actual = s["cost"] - costs
@@ -250,7 +300,10 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
             nonfinite=s["nonfinite"] | bad_derivs | ~jnp.all(finite_traj),
             bp=jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s["bp"]),
             expected_reduction=jnp.where(accepted, expected[best], s["expected_reduction"]),
+            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a[best], b), trajs, s["traj"]),
         )
+        if extra is not None:
+            new["extra"] = extra_trajs
         # Keep the last good pass for the sampler but record this pass's outcome.
         new["bp"] = new["bp"]._replace(success=bp.success | s["bp"].success)
         return new
@@ -276,6 +329,9 @@ def solve(task: Task, x0: jax.Array, U: jax.Array, params: ILQGParams | None = N
         accepted=s["accepted"],
         backward_pass_ok=bp.success,
         nonfinite=s["nonfinite"],
+        trajectory=s["traj"],
+        nominal=traj,
+        extra=s.get("extra"),
     )
 
 

@@ -44,7 +44,7 @@ from into_jax.controller import (
     make_init,
     shift_plan,
 )
-from into_jax.rollout import rollout, rollout_batch
+from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 
 
@@ -164,6 +164,7 @@ def sampler_controller(
     k_min: float = 0.0,
     adapt_beta: bool = True,
     beta_max_factor: float = 1e3,
+    merge_rollouts: bool = True,
 ) -> Controller:
     """The general sampling controller that MPPI, InTO and naive are made of.
 
@@ -185,6 +186,10 @@ def sampler_controller(
     one compiled program then serves every value, and a sweep is a ``vmap`` over
     them. Range checks only run on concrete values; with a traced ``k`` the iLQG
     term is always computed.
+
+    ``merge_rollouts`` (a speed switch; results are the same): when the samples do not
+    depend on iLQG (``sample_around="previous"``), roll them out in the same batch as
+    iLQG's line search, and take the candidates' trajectories from iLQG itself.
     """
     num_samples = check_int("num_samples", num_samples)
     if ess_target is None:
@@ -226,6 +231,14 @@ def sampler_controller(
     params = ilqg_lib.make_params(**(ilqg_kwargs or {}))
     adaptive_mixing = mixing == "agreement" and k_on
 
+    # Samples around the previous plan do not depend on iLQG: they join its line search
+    # in one batched rollout (one sequential pass over the horizon, not two), and the
+    # candidates reuse iLQG's own trajectories of U_prev and u_iLQG (no rollout).
+    if not isinstance(merge_rollouts, bool):
+        raise TypeError(f"merge_rollouts: expected a bool, got {merge_rollouts!r}")
+    merged = merge_rollouts and use_ilqg and not around_ilqg
+    num_rolled = num_samples - (num_candidates if candidates is True else 0)
+
     def explain(state: PlanState, x: jax.Array, key: jax.Array) -> StepSamples:
         task.check_state(x)
         task.check_plan(state.U, "state.U")
@@ -233,8 +246,12 @@ def sampler_controller(
         dtype = x.dtype
         one = jnp.ones((), dtype)
         hessian_c = jnp.zeros((task.horizon, task.nu, task.nu), dtype)
-        if use_ilqg:
+        if merged:
+            V = sampler.sample_controls(key, U_prev, noise, num_samples, task)
+            result = ilqg_lib.solve(task, x, U_prev, params, extra=V[num_samples - num_rolled :])
+        elif use_ilqg:
             result = ilqg_lib.solve(task, x, U_prev, params)
+        if use_ilqg:
             hessian_c, valid_c = ilqg_precision(result, 1.0, covariance)
             k_eff = jnp.where(valid_c, k, 0.0) if k_on else 0.0
             if around_traced:
@@ -248,17 +265,31 @@ def sampler_controller(
         else:
             result, valid_c, k_eff, u_c, info_ilqg = None, jnp.zeros((), bool), 0.0, None, None
             U_m, backup, ilqg_used = U_prev, U_prev, jnp.zeros((), bool)
-        V = sampler.sample_controls(key, U_m, noise, num_samples, task)
+        if not merged:
+            V = sampler.sample_controls(key, U_m, noise, num_samples, task)
         if candidates_on:
             use = jnp.asarray(candidates, bool)
             V = V.at[0].set(jnp.where(use, task.clip_controls(U_prev), V[0]))
             if use_ilqg:
                 V = V.at[1].set(jnp.where(use, result.U, V[1]))
-        trajs = rollout_batch(task, x, V)
+        if merged:
+            trajs = result.extra
+            if num_rolled < num_samples:  # static candidates: iLQG's own trajectories
+                cands = jax.tree.map(
+                    lambda a, b: jnp.stack([a, b]), result.nominal, result.trajectory
+                )
+                trajs = jax.tree.map(lambda c, r: jnp.concatenate([c, r]), cands, trajs)
+            elif candidates_on:  # traced candidates: every slot was rolled out
+                for i, t in enumerate((result.nominal, result.trajectory)):
+                    trajs = jax.tree.map(
+                        lambda a, b, i=i: a.at[i].set(jnp.where(use, b, a[i])), trajs, t
+                    )
+        else:
+            trajs = rollout_batch(task, x, V)
         S = trajs.inference_cost
         beta_eff = beta * one
         if adaptive_mixing:
-            S_c = rollout(task, x, result.U).inference_cost
+            S_c = result.trajectory.inference_cost  # S(u_iLQG), from iLQG's own rollout
             mix = adaptive.agreement_mixing(
                 S,
                 S_c,

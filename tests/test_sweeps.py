@@ -190,3 +190,37 @@ def test_episode_records_the_diagnostics(task):
         jax.random.PRNGKey(0)
     )
     assert np.all(np.isnan(r2.diagnostics.ess)) and not np.any(r2.diagnostics.greedy)
+
+
+@pytest.mark.parametrize("candidates", [False, True, "traced"])
+def test_merged_rollouts_give_the_same_step(task, candidates):
+    """Samples rolled out in iLQG's line-search batch (and the candidates taken from
+    iLQG's own trajectories) give the step of separate rollouts, at a fixed key."""
+    key = jax.random.PRNGKey(5)
+
+    def both(flag):
+        out = []
+        for merge in (True, False):
+            c = into_jax.sampler_controller(
+                task,
+                num_samples=BASE["num_samples"],
+                lambda_=BASE["lambda_"],
+                beta=BASE["beta"],
+                k=BASE["k"],
+                noise_sigma=BASE["noise_sigma"],
+                candidates=flag,
+                merge_rollouts=merge,
+            )
+            out.append(c.explain(PlanState(U0), X, key))
+        return out
+
+    if candidates == "traced":
+        merged, separate = fast_jit(lambda f: both(f))(jnp.asarray(True))
+    else:
+        merged, separate = fast_jit(lambda: both(candidates))()
+    np.testing.assert_allclose(merged.V, separate.V, rtol=0, atol=0)
+    np.testing.assert_allclose(merged.X, separate.X, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(merged.costs, separate.costs, rtol=1e-5)
+    np.testing.assert_allclose(merged.weights, separate.weights, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(merged.plan, separate.plan, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(merged.ilqg.U, separate.ilqg.U, rtol=1e-6, atol=1e-6)
