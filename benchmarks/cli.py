@@ -45,6 +45,21 @@ the batch: the batch's time per loop iteration times the episode's own step coun
 (:func:`into_jax.mpc.make_mpc_step`) over ``--step-timing-calls`` calls (default 20)
 after a warm-up call, following seed 0's closed loop (0 disables it: ``null``).
 
+Concurrency and interruption. ``run`` (``quick``, ``ablate``) locks ``DIR`` for the
+whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid)
+before it builds any task: a second run into the same folder exits with status 2
+and "DIR is in use by pid N". Temporary files carry the writer's pid and a random
+suffix (``NAME.<pid>.<hex>.tmp``); a run's start removes only those whose process is
+gone. A corrupt ``manifest.json`` is kept beside the new one as
+``manifest.json.corrupt-<time>`` (with a message), never dropped silently.
+Ctrl-C (SIGINT) during an XLA compile takes effect only when the compile returns
+(often tens of seconds on a CPU): Python handles the signal between bytecodes, and
+the compile is one call into XLA. Finished pairs are on disk; ``--resume`` continues.
+
+Part files are named ``<task>__<label>.jsonl`` (characters outside
+``[A-Za-z0-9._=+[]-]`` become ``_``); a name longer than 180 characters is cut and
+ends in ``~<hash>`` of the full key (the records inside carry the label).
+
 ``--set`` takes ``method.key=value`` (a controller hyperparameter, e.g.
 ``into.lambda_=0.2``) or ``task.key=value`` (a task override, e.g.
 ``task.horizon=10``); values are JSON (``json.loads``; strings need quotes:
@@ -55,12 +70,14 @@ and controller before anything runs; a bad one exits with status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import os
 import re
+import secrets
 import subprocess
 import sys
 import time
@@ -105,20 +122,115 @@ def dumps(obj: Any, **kwargs: Any) -> str:
     return json.dumps(to_jsonable(obj), allow_nan=False, **kwargs)
 
 
+def tmp_name(path: Path) -> Path:
+    """A temporary name beside ``path``, unique to this process and call."""
+    return path.with_name(f"{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+
+
 def atomic_write(path: Path, text: str) -> None:
-    """Writes ``path`` via ``path.tmp`` + ``os.replace`` (never a half-written file)."""
+    """Writes ``path`` via a unique ``path.<pid>.<hex>.tmp`` + ``os.replace``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    tmp = tmp_name(path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+_TMP = re.compile(r"\.(\d+)\.[0-9a-f]+\.tmp$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_tmp(folder: Path) -> None:
+    """Removes ``*.<pid>.<hex>.tmp`` files of this process or of processes that are gone
+    (never another live writer's)."""
+    for tmp in folder.glob("*.tmp") if folder.is_dir() else ():
+        m = _TMP.search(tmp.name)
+        if m and (int(m.group(1)) == os.getpid() or not _pid_alive(int(m.group(1)))):
+            tmp.unlink(missing_ok=True)
+
+
+class JsonlError(ValueError):
+    """A line of a JSON Lines file that does not parse, or is not a JSON object."""
+
+    def __init__(self, path: Path, lineno: int, msg: str):
+        super().__init__(f"{path}: line {lineno}: {msg}")
+        self.path, self.lineno, self.msg = path, lineno, msg
 
 
 def read_jsonl(path: Path) -> list[dict]:
+    """One JSON object per non-blank line; ``JsonlError`` names the file's line number."""
+    out = []
     with open(path, encoding="utf-8") as f:
-        return [json.loads(line) for line in f if line.strip()]
+        for lineno, line in enumerate(f, start=1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as err:
+                raise JsonlError(
+                    path, lineno, f"not JSON ({err.msg}, column {err.colno})"
+                ) from None
+            if not isinstance(rec, dict):
+                raise JsonlError(path, lineno, f"expected a JSON object, got {type(rec).__name__}")
+            out.append(rec)
+    return out
+
+
+# Fields of a result record that the reports read, and their JSON types (None allowed
+# for all but task and method).
+_NUM = (int, float)
+RECORD_FIELDS: dict[str, tuple[type, ...]] = {
+    "task": (str,),
+    "method": (str,),
+    "label": (str,),
+    "seed": (int,),
+    "success": (bool,),
+    "steps": (int,),
+    "guard_steps": (int,),
+    "num_samples": (int,),
+    "episode_steps": (int,),
+    "cost": _NUM,
+    "planning_time_s": _NUM,
+    "median_step_time_s": _NUM,
+    "compile_time_s": _NUM,
+    "dt": _NUM,
+    "cost_curve": (list,),
+    "costs": (str,),
+}
+
+
+def check_record(rec: dict) -> str | None:
+    """Why ``rec`` is not a result record the reports can read (``None`` if it is)."""
+    for field in ("task", "method"):
+        if not isinstance(rec.get(field), str):
+            return f"missing or non-string {field!r}"
+    for field, types in RECORD_FIELDS.items():
+        v = rec.get(field)
+        if v is None:
+            continue
+        if isinstance(v, bool) and bool not in types:
+            return f"{field!r} must be {' or '.join(t.__name__ for t in types)}, got a boolean"
+        if not isinstance(v, types):
+            return f"{field!r} must be {' or '.join(t.__name__ for t in types)}, got {v!r:.40}"
+    curve = rec.get("cost_curve") or []
+    if any(c is not None and (isinstance(c, bool) or not isinstance(c, _NUM)) for c in curve):
+        return "'cost_curve' must be a list of numbers"
+    return None
 
 
 def setup_compilation_cache(quiet: bool = False) -> str:
@@ -163,20 +275,44 @@ def safe_name(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=+\[\]-]", "_", label)
 
 
+# File names may have 255 bytes; leave room for ".jsonl" and the temporary suffix
+# ".<pid>.<hex>.tmp".
+MAX_PART_STEM = 180
+
+
+def part_stem(key: str) -> str:
+    """``safe_name(key)``, or for a long key its first characters + ``~`` + a hash."""
+    name = safe_name(key)
+    if len(name) <= MAX_PART_STEM:
+        return name
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return name[: MAX_PART_STEM - len(digest) - 1] + "~" + digest
+
+
 # --------------------------------------------------------------------------------------
 # Argument parsing
 # --------------------------------------------------------------------------------------
-def parse_list(parser: argparse.ArgumentParser, value: str, known: Sequence[str], what: str):
-    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; unknown -> exit 2."""
+def parse_list(
+    parser: argparse.ArgumentParser,
+    value: str,
+    known: Sequence[str],
+    what: str,
+    flag: str | None = None,
+):
+    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; unknown -> exit 2.
+
+    ``flag`` is the option named in messages (default ``--<what>``).
+    """
+    flag = flag or f"--{what}"
     if value.strip() == "all":
         return list(known)
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
-        parser.error(f"--{what}: no {what} given")
+        parser.error(f"{flag}: no {what} given")
     bad = [n for n in names if n not in known]
     if bad:
         parser.error(
-            f"--{what}: unknown {what[:-1]} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
+            f"{flag}: unknown {what[:-1]} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
         )
     return list(dict.fromkeys(names))
 
@@ -247,7 +383,7 @@ class Pair:
 
     @property
     def part_name(self) -> str:
-        return safe_name(self.key) + ".jsonl"
+        return part_stem(self.key) + ".jsonl"
 
 
 _BUILT: dict[str, tuple[Any, Any]] = {}
@@ -485,7 +621,17 @@ def write_manifest(out: Path, args, pairs_settings: dict, argv: Sequence[str], c
     if path.exists():
         try:
             old = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError:
+            problem = None if isinstance(old, dict) else f"a JSON {type(old).__name__}"
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            problem = f"not JSON ({err})"
+        if problem is not None:
+            kept = path.with_name(f"manifest.json.corrupt-{time.strftime('%Y%m%d-%H%M%S')}")
+            os.replace(path, kept)
+            print(
+                f"into-bench: {path} is {problem}; kept it as {kept} and started a new "
+                "manifest (its earlier command history is in the kept file)",
+                file=sys.stderr,
+            )
             old = {}
     command = "into-bench " + " ".join(argv)
     manifest = dict(
@@ -541,7 +687,13 @@ def execute(parser, args, pairs: Sequence[Pair], argv: Sequence[str]) -> list[di
                 (out / name).unlink(missing_ok=True)
         for pair in pairs:
             if args.resume and pair.part_name in existing:
-                recs = read_jsonl(parts / pair.part_name)
+                try:
+                    recs = read_jsonl(parts / pair.part_name)
+                except (JsonlError, UnicodeDecodeError) as err:
+                    parser.error(
+                        f"--resume: {err}; delete that part file to rerun its pair, or pass "
+                        "--overwrite (instead of --resume) to start the folder over"
+                    )
                 fp = fingerprint(settings[pair.key])
                 if any(r.get("settings_fingerprint") != fp for r in recs):
                     parser.error(
@@ -549,8 +701,8 @@ def execute(parser, args, pairs: Sequence[Pair], argv: Sequence[str]) -> list[di
                         "(seeds, hyperparameters or task config); use another --out"
                     )
                 done.add(pair.key)
-    for stale in parts.glob("*.tmp") if parts.exists() else ():
-        stale.unlink()
+    remove_stale_tmp(parts)
+    remove_stale_tmp(out)
     cache = getattr(args, "cache_dir", None) or ""
     write_manifest(out, args, settings, argv, cache)
 
@@ -676,17 +828,65 @@ def _prepare_run(parser, args, argv, pairs_fn) -> list[dict]:
     import tasks as task_registry
     from into_jax import methods
 
-    args.cache_dir = setup_compilation_cache()
     args.seed_list = list(range(args.first_seed, args.first_seed + args.seeds))
     if args.resume and args.overwrite:
         parser.error("--resume and --overwrite exclude each other")
     task_over, method_over = parse_sets(parser, args.set, methods.names())
     if args.episode_steps is not None:
         task_over["episode_steps"] = args.episode_steps
-    pairs = pairs_fn(task_registry, methods, task_over, method_over)
-    if not hasattr(args, "device"):
-        args.device = jax.devices()[0]
-    return execute(parser, args, pairs, argv)
+    out = make_out_dir(parser, args.out)
+    # The lock comes before any task is built (building traces MJX) and is held until
+    # the run's last record is written.
+    with lock_folder(parser, out):
+        args.cache_dir = setup_compilation_cache()
+        pairs = pairs_fn(task_registry, methods, task_over, method_over)
+        if not hasattr(args, "device"):
+            args.device = jax.devices()[0]
+        return execute(parser, args, pairs, argv)
+
+
+LOCK_NAME = ".into-bench.lock"
+
+
+def make_out_dir(parser, folder: str, flag: str = "--out") -> Path:
+    """Creates the output folder (and parents); exit 2 naming ``flag`` if it cannot."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        parser.error(f"{flag} {folder}: is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        parser.error(f"{flag} {folder}: cannot create the folder: {err.strerror or err}")
+    if not os.access(out, os.W_OK | os.X_OK):
+        parser.error(f"{flag} {folder}: the folder is not writable")
+    return out
+
+
+@contextlib.contextmanager
+def lock_folder(parser, out: Path):
+    """Holds an exclusive ``fcntl.flock`` on ``out/.into-bench.lock`` (with our pid in
+    it); exit 2 with "OUT is in use by pid N" when another process holds it."""
+    import fcntl
+
+    path = out / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        parser.error(f"--out {out}: cannot create the lock file {path}: {err.strerror or err}")
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
+            parser.error(
+                f"--out {out}: {out} is in use by pid {owner} (another into-bench run); "
+                "wait for it to finish or use another --out"
+            )
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def split_methods(text: str) -> list[str]:
@@ -815,7 +1015,7 @@ def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
 
 def ablation_pairs(parser, args):
     def make(task_registry, methods, task_over, method_over):
-        task_names = parse_list(parser, args.task, task_registry.names(), "tasks")
+        task_names = parse_list(parser, args.task, task_registry.names(), "tasks", "--task")
         unused = sorted(set(method_over) - {"into"})
         if unused:
             parser.error(f"--set {unused[0]}.*: ablate runs InTO only (use into.key=...)")
@@ -863,11 +1063,21 @@ def cmd_ablate(parser, args, argv) -> int:
     return 0
 
 
+class ManifestError(ValueError):
+    """``manifest.json`` does not parse or is not a JSON object."""
+
+
 def _load_manifest(out: Path) -> dict | None:
     path = out / "manifest.json"
     if not path.exists():
         return None
-    return json.loads(path.read_text(encoding="utf-8"))
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ManifestError(f"{path}: not JSON ({err})") from None
+    if not isinstance(manifest, dict):
+        raise ManifestError(f"{path}: expected a JSON object, got {type(manifest).__name__}")
+    return manifest
 
 
 def _load_results(parser, folder: str) -> tuple[list[dict], dict | None]:
@@ -877,21 +1087,45 @@ def _load_results(parser, folder: str) -> tuple[list[dict], dict | None]:
         parser.error(f"{folder}: no results.jsonl (run `into-bench run --out {folder}` first)")
     try:
         records = read_jsonl(path)
-    except json.JSONDecodeError as err:
-        parser.error(f"{path}: not JSON Lines: {err}")
+    except JsonlError as err:
+        parser.error(f"{path}: not JSON Lines: line {err.lineno}: {err.msg}")
+    except (OSError, UnicodeDecodeError) as err:
+        parser.error(f"{path}: cannot read: {err}")
     if not records:
         parser.error(f"{path}: no episodes")
-    return records, _load_manifest(out)
+    # Records are one per non-blank line; find each one's line for the message.
+    lines = [
+        i for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if line.strip()
+    ]
+    for lineno, rec in zip(lines, records, strict=True):
+        problem = check_record(rec)
+        if problem:
+            parser.error(f"{path}: line {lineno}: not a result record: {problem}")
+    try:
+        manifest = _load_manifest(out)
+    except ManifestError as err:
+        parser.error(f"{err}; move it away to report without it")
+    return records, manifest
 
 
 def cmd_table(parser, args, argv) -> int:
     from benchmarks import report
 
     records, manifest = _load_results(parser, args.dir)
+    if args.out:
+        target = Path(args.out)
+        if target.is_dir():
+            parser.error(f"--out {args.out}: is a folder; give a file name such as table.md")
+        for above in target.parents:
+            if above.exists() and not above.is_dir():
+                parser.error(f"--out {args.out}: {above} is a file, not a folder")
     text = report.full_report(records, manifest)
     print(text)
     if args.out:
-        atomic_write(Path(args.out), text + "\n")
+        try:
+            atomic_write(target, text + "\n")
+        except OSError as err:
+            parser.error(f"--out {args.out}: cannot write: {err.strerror or err}")
         print(f"wrote {args.out}", file=sys.stderr)
     return 0
 
@@ -901,6 +1135,7 @@ def cmd_plot(parser, args, argv) -> int:
 
     records, _ = _load_results(parser, args.dir)
     folder = Path(args.out) if args.out else Path(args.dir) / "plots"
+    make_out_dir(parser, str(folder), "--out" if args.out else "DIR")
     try:
         files = report.plot(records, folder)
     except ImportError as err:
