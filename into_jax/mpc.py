@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from into_jax.controller import Controller
 from into_jax.task import Task
@@ -106,6 +107,19 @@ def make_mpc_step(task: Task, controller: Controller) -> Callable:
     return jax.jit(mpc_step)
 
 
+def as_state(x: Any, arg: str = "x0") -> jax.Array:
+    """``x`` as a float array: lists and integer or bool arrays become float32."""
+    try:
+        arr = jnp.asarray(x)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{arg}: expected a numeric state array, got {type(x).__name__}") from err
+    if jnp.issubdtype(arr.dtype, jnp.floating):
+        return arr
+    if jnp.issubdtype(arr.dtype, jnp.integer) or arr.dtype == jnp.bool_:
+        return arr.astype(jnp.float32)
+    raise TypeError(f"{arg}: expected a real-valued state, got dtype {arr.dtype}")
+
+
 def run_episode(
     task: Task,
     controller: Controller,
@@ -125,7 +139,12 @@ def run_episode(
       U0: optional warm start ``[T, nu]``.
     """
     task.check_state(x0, "x0")
-    N = int(task.episode_steps if num_steps is None else num_steps)
+    x0 = as_state(x0, "x0")
+    if num_steps is None:
+        num_steps = task.episode_steps
+    if isinstance(num_steps, (bool, np.bool_)) or not isinstance(num_steps, (int, np.integer)):
+        raise TypeError(f"num_steps: expected an integer >= 1, got {num_steps!r}")
+    N = int(num_steps)
     if N < 1:
         raise ValueError(f"num_steps: must be >= 1, got {N}")
     dtype = x0.dtype

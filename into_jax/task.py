@@ -21,6 +21,7 @@ Build tasks from any MJCF with :func:`make_task`; the paper's four live in the
 
 from __future__ import annotations
 
+import copy
 import os
 import warnings
 from collections.abc import Callable, Mapping
@@ -41,7 +42,8 @@ ContactCost = Callable[[jax.Array, jax.Array], jax.Array]
 SuccessFn = Callable[[jax.Array], jax.Array]
 FailureFn = Callable[[jax.Array, jax.Array], jax.Array]
 
-# Geom types that MJX's jax backend collides with every other primitive it supports.
+# Geom types that MJX's jax backend collides with each other (used only if MJX's
+# collision table cannot be imported).
 _COLLIDABLE_TYPES = {
     mujoco.mjtGeom.mjGEOM_PLANE: "plane",
     mujoco.mjtGeom.mjGEOM_SPHERE: "sphere",
@@ -81,22 +83,67 @@ def load_mjcf(mjcf: str | os.PathLike) -> mujoco.MjModel:
         raise ValueError(f"mjcf: MuJoCo could not load the model: {err}") from err
 
 
+def contact_disabled(mj_model: mujoco.MjModel) -> bool:
+    """Whether the model's options switch contacts off (``<flag contact="disable"/>``
+    or ``<flag constraint="disable"/>``): no geometry can then collide."""
+    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return bool(int(mj_model.opt.disableflags) & off)
+
+
+def _geom_label(mj_model: mujoco.MjModel, i: int) -> str:
+    name = mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, int(i)) or f"#{int(i)}"
+    return f"{name} ({mujoco.mjtGeom(int(mj_model.geom_type[i])).name})"
+
+
 def check_collision_geometry(mj_model: mujoco.MjModel) -> None:
-    """Raises ``ValueError`` for collidable geoms that MJX (jax impl) cannot collide."""
+    """Raises ``ValueError`` for geom pairs that can collide but MJX (jax impl) cannot.
+
+    Only geometry that can actually collide counts: nothing when contacts or
+    constraints are disabled in ``<option><flag .../>``; otherwise the candidate pairs
+    exactly as MJX enumerates them (``mujoco.mjx``'s ``collision_driver.geom_pairs``:
+    explicit ``<pair>`` entries, plus geoms of different bodies whose
+    ``contype``/``conaffinity`` bits match, without parent-child and ``<exclude>``
+    pairs). A pair is refused when MJX's collision table has no function for its two
+    geom types (``put_model`` would raise ``NotImplementedError``); cylinders,
+    ellipsoids and meshes are fine wherever their partners are supported (e.g.
+    cylinder vs plane or sphere).
+    """
+    if contact_disabled(mj_model):
+        return
+    try:
+        from mujoco.mjx._src import collision_driver
+    except ImportError:  # pragma: no cover - private module moved: be conservative
+        collision_driver = None
     bad = []
-    for i in range(mj_model.ngeom):
-        collides = mj_model.geom_contype[i] != 0 or mj_model.geom_conaffinity[i] != 0
-        gtype = mujoco.mjtGeom(int(mj_model.geom_type[i]))
-        if collides and gtype not in _COLLIDABLE_TYPES:
-            name = mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, i) or f"#{i}"
-            bad.append(f"{name} ({gtype.name})")
+    if collision_driver is not None:
+        for g1, g2, _ in collision_driver.geom_pairs(mj_model):
+            t1, t2 = mj_model.geom_type[g1], mj_model.geom_type[g2]
+            if not collision_driver.has_collision_fn(t1, t2):
+                bad.append(f"{_geom_label(mj_model, g1)} with {_geom_label(mj_model, g2)}")
+    else:
+        for i in range(mj_model.ngeom):
+            collides = mj_model.geom_contype[i] != 0 or mj_model.geom_conaffinity[i] != 0
+            if collides and mujoco.mjtGeom(int(mj_model.geom_type[i])) not in _COLLIDABLE_TYPES:
+                bad.append(_geom_label(mj_model, i))
     if bad:
         raise ValueError(
-            "mjcf: geometry MJX cannot fully collide: "
+            "mjcf: geoms that can collide but MJX cannot collide with each other: "
             + ", ".join(bad)
-            + ". Use spheres, capsules, boxes and planes for collision geometry, or set "
-            'contype="0" conaffinity="0" on visual-only geoms.'
+            + ". Use geom types MJX collides (spheres, capsules, boxes and planes collide "
+            'with each other), set contype="0" conaffinity="0" on visual-only geoms, '
+            "or use contype/conaffinity bits that keep the pair apart."
         )
+
+
+def _mjx_model_source(mj_model: mujoco.MjModel) -> mujoco.MjModel:
+    """The model to hand to ``mjx.put_model``: with contacts disabled, a copy without
+    collision bits (MJX checks every candidate pair's geom types even then)."""
+    if not contact_disabled(mj_model):
+        return mj_model
+    source = copy.deepcopy(mj_model)
+    source.geom_contype[:] = 0
+    source.geom_conaffinity[:] = 0
+    return source
 
 
 def _check_scalar_fn(fn: Callable, name: str, *args: jax.ShapeDtypeStruct) -> None:
@@ -182,7 +229,9 @@ class Task:
             ("n_substeps", n_substeps),
             ("success_hold_steps", success_hold_steps),
         ):
-            if not isinstance(value, (int, np.integer)) or value < 1:
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{arg}: must be an integer >= 1, got {value!r}")
+            if value < 1:
                 raise ValueError(f"{arg}: must be an integer >= 1, got {value!r}")
         if mj_model.nu < 1:
             raise ValueError("mj_model: the model has no actuators (nu = 0); nothing to control")
@@ -193,7 +242,7 @@ class Task:
         self.cost_weights = dict(cost_weights or {})
         self.mj_model = mj_model
         try:
-            self.model = mjx.put_model(mj_model, impl="jax")
+            self.model = mjx.put_model(_mjx_model_source(mj_model), impl="jax")
         except NotImplementedError as err:
             raise ValueError(f"mjcf: MJX does not support this model: {err}") from err
         self.template = mjx.make_data(self.model, impl="jax")
@@ -213,7 +262,17 @@ class Task:
 
         self.x0 = self._vector(x0, "x0")
         self.goal = None if goal is None else self._vector(goal, "goal")
-        self.init_noise = jnp.broadcast_to(jnp.asarray(init_noise, jnp.float32), (self.nx,))
+        try:
+            noise = np.asarray(init_noise, np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"init_noise: expected a number or [nx] numbers: {err}") from err
+        if noise.ndim > 1 or noise.size not in (1, self.nx):
+            raise ValueError(
+                f"init_noise: expected a number or shape ({self.nx},), got {noise.shape}"
+            )
+        if not np.all(np.isfinite(noise)):
+            raise ValueError(f"init_noise: must be finite, got {init_noise!r}")
+        self.init_noise = jnp.broadcast_to(jnp.asarray(noise, jnp.float32), (self.nx,))
 
         self.running_cost = running_cost
         self.terminal_cost = terminal_cost
@@ -221,6 +280,17 @@ class Task:
         self.contact_features = contact_features or _no_contact_features
         self.contact_cost = contact_cost or _no_contact_cost
         self.failure = failure or _never_fails
+        if defaults is not None and not isinstance(defaults, Mapping):
+            raise TypeError(
+                "defaults: expected a mapping {method: {hyperparameter: value}}, got "
+                f"{type(defaults).__name__}"
+            )
+        for m, d in (defaults or {}).items():
+            if not isinstance(d, Mapping):
+                raise TypeError(
+                    f"defaults: entry {m!r} must be a mapping of hyperparameters, got "
+                    f"{type(d).__name__}"
+                )
         self.defaults = (
             {m: dict(defaults.get(m, {})) for m in METHODS}
             if defaults
@@ -252,6 +322,11 @@ class Task:
         out = jax.eval_shape(self.success, x)
         if out.shape != ():
             raise ValueError(f"success: must return a scalar bool, returned shape {out.shape}")
+        if out.dtype != jnp.bool_:
+            raise ValueError(
+                f"success: must return a bool scalar (e.g. jnp.abs(x[0]) < 0.1), returned "
+                f"dtype {out.dtype}"
+            )
         out = jax.eval_shape(self.failure, x, jax.ShapeDtypeStruct(feats.shape, feats.dtype))
         if out.shape != ():
             raise ValueError(f"failure: must return a scalar bool, returned shape {out.shape}")
@@ -280,7 +355,10 @@ class Task:
 
     # Validation helpers used by the algorithms --------------------------------
     def check_state(self, x: Any, arg: str = "x") -> None:
-        shape = jnp.shape(x)
+        try:
+            shape = jnp.shape(x)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"{arg}: expected a state array [nx], got {type(x).__name__}") from err
         if shape != (self.nx,):
             raise ValueError(f"{arg}: expected a state of shape ({self.nx},), got {shape}")
 
@@ -313,6 +391,11 @@ def make_task(mjcf: str | os.PathLike | mujoco.MjModel, **kwargs: Any) -> Task:
       ValueError: the MJCF does not parse (MuJoCo's message is included), uses
         geometry MJX cannot collide, or a cost returns the wrong shape.
     """
+    if not isinstance(mjcf, (str, os.PathLike, mujoco.MjModel)):
+        raise TypeError(
+            "mjcf: expected an MJCF file path, an XML string or a mujoco.MjModel, got "
+            f"{type(mjcf).__name__}"
+        )
     mj_model = mjcf if isinstance(mjcf, mujoco.MjModel) else load_mjcf(mjcf)
     # The model's name is the first string of MuJoCo's name buffer.
     model_name = bytes(mj_model.names).split(b"\0", 1)[0].decode() or "custom"

@@ -43,8 +43,13 @@ def test_broken_mjcf_names_mujocos_message():
 
 @pytest.mark.parametrize("geom", ["cylinder", "ellipsoid"])
 def test_geometry_mjx_cannot_collide_is_rejected(geom):
+    # Only geometry that can collide counts (issue 14): the block needs a partner that
+    # MJX cannot collide it with, here a box floor (a lone block is accepted; see
+    # tests/test_task_hardening.py).
+    floor = '<worldbody>\n    <geom name="floor" type="box" size="1 1 0.1" pos="0 0 -0.5"/>'
+    xml = GOOD.format(geom=geom).replace("<worldbody>", floor, 1)
     with pytest.raises(ValueError, match=f"block \\(mjGEOM_{geom.upper()}\\)"):
-        into_jax.make_task(GOOD.format(geom=geom), **_kwargs())
+        into_jax.make_task(xml, **_kwargs())
 
 
 @pytest.mark.parametrize(
