@@ -174,6 +174,11 @@ class JsonlError(ValueError):
 
 def read_jsonl(path: Path) -> list[dict]:
     """One JSON object per non-blank line; ``JsonlError`` names the file's line number."""
+    return [rec for _, rec in read_jsonl_numbered(path)]
+
+
+def read_jsonl_numbered(path: Path) -> list[tuple[int, dict]]:
+    """``[(line number, object)]`` of the non-blank lines of a JSON Lines file."""
     out = []
     with open(path, encoding="utf-8") as f:
         for lineno, line in enumerate(f, start=1):
@@ -187,7 +192,7 @@ def read_jsonl(path: Path) -> list[dict]:
                 ) from None
             if not isinstance(rec, dict):
                 raise JsonlError(path, lineno, f"expected a JSON object, got {type(rec).__name__}")
-            out.append(rec)
+            out.append((lineno, rec))
     return out
 
 
@@ -1086,18 +1091,14 @@ def _load_results(parser, folder: str) -> tuple[list[dict], dict | None]:
     if not path.exists():
         parser.error(f"{folder}: no results.jsonl (run `into-bench run --out {folder}` first)")
     try:
-        records = read_jsonl(path)
+        numbered = read_jsonl_numbered(path)
     except JsonlError as err:
         parser.error(f"{path}: not JSON Lines: line {err.lineno}: {err.msg}")
     except (OSError, UnicodeDecodeError) as err:
         parser.error(f"{path}: cannot read: {err}")
-    if not records:
+    if not numbered:
         parser.error(f"{path}: no episodes")
-    # Records are one per non-blank line; find each one's line for the message.
-    lines = [
-        i for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1) if line.strip()
-    ]
-    for lineno, rec in zip(lines, records, strict=True):
+    for lineno, rec in numbered:
         problem = check_record(rec)
         if problem:
             parser.error(f"{path}: line {lineno}: not a result record: {problem}")
@@ -1105,7 +1106,7 @@ def _load_results(parser, folder: str) -> tuple[list[dict], dict | None]:
         manifest = _load_manifest(out)
     except ManifestError as err:
         parser.error(f"{err}; move it away to report without it")
-    return records, manifest
+    return [rec for _, rec in numbered], manifest
 
 
 def cmd_table(parser, args, argv) -> int:
