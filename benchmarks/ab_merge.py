@@ -1,0 +1,105 @@
+"""One InTO control step with the merged rollout batch against separate rollouts.
+
+``sampler_controller(merge_rollouts=True)`` rolls the samples out in iLQG's
+line-search batch and takes the candidates' trajectories from iLQG; ``False`` is the
+earlier sequence (line search, then the samples). Both are compiled in one process,
+then timed interleaved over rounds so that load drift hits them alike; the bare
+K-sample rollout of the same task is timed in the same rounds, for the issue's
+"InTO step / rollout" ratio.
+
+    python -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \\
+        --out benchmarks/results/ab_merge_cpu_cartpole.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.ab_merge", description=__doc__)
+    p.add_argument("--task", default="cartpole")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--candidates", choices=("on", "off", "both"), default="both")
+    p.add_argument("--out", help="JSON of the medians")
+    args = p.parse_args(argv)
+    if args.repeats < 1 or args.rounds < 1:
+        p.error("--repeats and --rounds must be >= 1")
+
+    import jax
+    import jax.numpy as jnp
+
+    import into_jax
+    import tasks
+    from into_jax.controller import PlanState
+    from into_jax.rollout import rollout_batch
+
+    into_jax.enable_compilation_cache()
+    task = tasks.get(args.task)
+    hp = into_jax.hyperparameters("into", task, preset="paper")
+    K = int(hp["num_samples"])
+    x, key = task.x0, jax.random.PRNGKey(0)
+    U = jnp.zeros((task.horizon, task.nu))
+    variants = {}
+    flags = {"on": [True], "off": [False], "both": [False, True]}[args.candidates]
+    for cand in flags:
+        for merge in (False, True):
+            ctrl = into_jax.sampler_controller(
+                task,
+                num_samples=K,
+                lambda_=hp["lambda_"],
+                beta=hp["beta"],
+                k=hp["k"],
+                noise_sigma=hp["noise_sigma"],
+                candidates=cand,
+                merge_rollouts=merge,
+            )
+            fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[0])
+            name = f"InTO step, candidates={cand}, merged={merge}"
+            t0 = time.perf_counter()
+            variants[name] = fn.lower(U, x, key).compile()
+            print(f"{name}: compile {time.perf_counter() - t0:.1f} s", flush=True)
+    V = jnp.zeros((K, task.horizon, task.nu))
+    roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost)
+    variants[f"rollout of K = {K}"] = roll.lower(V, x).compile()
+
+    def args_of(name):
+        return (V, x) if name.startswith("rollout") else (U, x, key)
+
+    times = {n: [] for n in variants}
+    for n, f in variants.items():
+        jax.block_until_ready(f(*args_of(n)))
+    for _ in range(args.rounds):
+        for n, f in variants.items():
+            a = args_of(n)
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(f(*a))
+                times[n].append(time.perf_counter() - t0)
+    med = {n: statistics.median(t) * 1e3 for n, t in times.items()}
+    ref = med[f"rollout of K = {K}"]
+    print(f"{'what':<46} {'median ms':>10} {'/ rollout':>10}")
+    for n, m in med.items():
+        print(f"{n:<46} {m:>10.3f} {m / ref:>10.2f}")
+    if args.out:
+        out = dict(
+            task=args.task,
+            num_samples=K,
+            medians_ms=med,
+            ratios_to_rollout={n: m / ref for n, m in med.items()},
+            device=str(jax.devices()[0]),
+            jax=jax.__version__,
+            repeats=args.repeats,
+            rounds=args.rounds,
+        )
+        Path(args.out).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
