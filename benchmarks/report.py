@@ -323,6 +323,15 @@ def quick_table(records: Iterable[dict]) -> str:
 # The paper's qualitative claims
 # --------------------------------------------------------------------------------------
 HOLDS, FAILS, UNMEASURED = "holds", "does not hold", "not measured"
+PARTIAL = "holds where measured"
+
+
+def _verdict(ok: bool, measured: Sequence[str], wanted: Sequence[str]) -> str:
+    """``ok`` over the measured tasks; a claim about tasks not all measured cannot
+    hold outright (but one counter-example is enough to fail it)."""
+    if not ok:
+        return FAILS
+    return HOLDS if all(t in measured for t in wanted) else PARTIAL
 
 
 def _better(a: dict, b: dict) -> bool:
@@ -357,7 +366,8 @@ def _into_vs_mppi(get, stats: dict, into_label: str) -> list[tuple[str, str, str
             f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
             + ("" if wins else " (MPPI better)")
         )
-    return [(claim, HOLDS if ok else FAILS, "; ".join(evs) + _coverage(measured, TASK_ORDER))]
+    verdict = _verdict(ok, measured, TASK_ORDER)
+    return [(claim, verdict, "; ".join(evs) + _coverage(measured, TASK_ORDER))]
 
 
 def claims(stats: dict) -> list[tuple[str, str, str]]:
@@ -402,7 +412,7 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
             continue
         ok = all(get(t, method)["successes"] == 0 for t in measured)
         ev = ", ".join(f"{t}: {get(t, method)['success_rate']:.0f} %" for t in measured)
-        out.append((claim, HOLDS if ok else FAILS, ev + _coverage(measured, wanted)))
+        out.append((claim, _verdict(ok, measured, wanted), ev + _coverage(measured, wanted)))
 
     # 5. MPPI ~25 % on obstacle avoidance.
     claim = "MPPI succeeds only about 25 % on obstacle avoidance (we accept 10-40 %)"
@@ -428,7 +438,8 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
             continue
         ok = all(get(t, into_label)["success_rate"] == 100.0 for t in measured)
         ev = ", ".join(f"{t}: {get(t, into_label)['success_rate']:.0f} %" for t in measured)
-        out.append((claim, HOLDS if ok else FAILS, ev + _coverage(measured, TASK_ORDER)))
+        verdict = _verdict(ok, measured, TASK_ORDER)
+        out.append((claim, verdict, ev + _coverage(measured, TASK_ORDER)))
     return out
 
 

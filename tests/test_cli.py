@@ -395,3 +395,12 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
     text = report.markdown_table(recs + extra)
     table_i, per_method = text.split("\n\n")[:2]
     assert "Predictive sampling" not in table_i and "| ps |" in per_method
+
+
+def test_claim_verdicts_need_every_task_to_hold_outright():
+    from benchmarks import report
+
+    tasks_all = report.TASK_ORDER
+    assert report._verdict(True, list(tasks_all), tasks_all) == report.HOLDS
+    assert report._verdict(True, ["cartpole"], tasks_all) == report.PARTIAL
+    assert report._verdict(False, ["cartpole"], tasks_all) == report.FAILS
