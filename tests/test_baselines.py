@@ -89,6 +89,7 @@ def task():
     return tasks.get("cartpole")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", NEW_METHODS)
 def test_swing_up_within_budget(task, method):
     task = euler_cartpole() if method == "gradshoot" else task

@@ -1,11 +1,13 @@
 """Closed loop: each method swings the cartpole up from hanging down (3 seeds).
 
-iLQG runs at the paper's settings. The samplers run at the paper's sample counts,
-lambda, beta and k for InTO and naive, but with less sampling noise (and InTO
-sampling around u_iLQG): at the paper's Sigma = 0.25 I with 3 samples around the
-previous plan, our InTO and MPPI do not swing up (see benchmarks/PERF.md and the
-README's results); this test checks the machinery, the benchmark reports the
-paper's settings as measured.
+InTO runs at its default, the recommended preset (the paper's settings plus the
+zero-noise candidates), which swings up at the paper's K, lambda, beta, k and noise
+(benchmarks/results/table_cpu_cartpole20: 20/20). iLQG runs at the paper's settings.
+The naive combination and MPPI run with less sampling noise (MPPI with more samples):
+at the paper's Sigma = 0.25 I with 3 samples they do not swing up reliably (naive
+12/20, MPPI 0/20 in the same table); this test checks the machinery, the benchmark
+reports the paper's settings as measured. The InTO case is in the default test tier;
+the other three are marked slow (``python -m pytest -m slow``).
 """
 
 import jax
@@ -19,10 +21,11 @@ import tasks
 SEEDS = (0, 1, 2)
 CONFIGS = {
     "ilqg": {},
-    "into": dict(sample_around="ilqg", noise_sigma=0.01),
+    "into": {},
     "naive": dict(noise_sigma=0.01),
     "mppi": dict(num_samples=128, noise_sigma=0.04),
 }
+DEFAULT_TIER = ("into",)
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +33,10 @@ def task():
     return tasks.get("cartpole")
 
 
-@pytest.mark.parametrize("method", list(CONFIGS))
+@pytest.mark.parametrize(
+    "method",
+    [m if m in DEFAULT_TIER else pytest.param(m, marks=pytest.mark.slow) for m in CONFIGS],
+)
 def test_swing_up_within_budget(task, method):
     controller = into_jax.make_controller(method, task, **CONFIGS[method])
     x0s, keys = into_jax.seed_inputs(task, jnp.asarray(SEEDS))

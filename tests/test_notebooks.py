@@ -65,6 +65,7 @@ def test_notebooks_are_stored_without_outputs():
     }
 
 
+@pytest.mark.slow
 def test_quickstart_notebook(tmp_path):
     render = _can_render()
     out = tmp_path / "quickstart"
@@ -89,6 +90,7 @@ def test_quickstart_notebook(tmp_path):
         assert np.isfinite(m["cost"][0]) and m["cost"][0] > 0
 
 
+@pytest.mark.slow
 def test_inside_the_sampler_notebook(tmp_path):
     out = tmp_path / "sampler"
     params = dict(WARMUP_STEPS=5, OUT_DIR=str(out))

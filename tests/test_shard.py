@@ -62,6 +62,7 @@ def sharded_runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_shard_over_four_devices_matches_one_device(sharded_runs):
     four, one = _records(sharded_runs / "four"), _records(sharded_runs / "one")
     assert [r["seed"] for r in four] == [r["seed"] for r in one] == list(range(6))
@@ -74,6 +75,7 @@ def test_shard_over_four_devices_matches_one_device(sharded_runs):
         assert a["cost"] == pytest.approx(b["cost"], rel=1e-5, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_shard_default_uses_every_device_and_records_it(sharded_runs):
     recs = _records(sharded_runs / "all")
     assert {r["num_devices"] for r in recs} == {4}
