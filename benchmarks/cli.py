@@ -583,6 +583,7 @@ def run_pair(
             guard_steps=int(result.guard_steps[i]),
             plant_nonfinite=bool(result.plant_nonfinite[i]),
             failed=bool(result.failed[i]) if hasattr(result, "failed") else None,
+            **weight_diagnostics(result.diagnostics, i, n),
             episode_steps=int(num_steps),
             horizon=int(task.horizon),
             dt=float(task.dt),
@@ -602,6 +603,31 @@ def run_pair(
             rec["cost_curve"] = [float(c) for c in np.asarray(result.costs[i][:n])]
         records.append(rec)
     return records
+
+
+def weight_diagnostics(diag, i: int, n: int) -> dict[str, float | None]:
+    """Episode ``i``'s weight diagnostics over its ``n`` executed steps (None for a
+    controller without weights): the fraction of greedy steps (the cheapest sample
+    got the largest weight), the median ESS, and the medians of log10 of the spread
+    of ``S/lambda`` and of the KL terms over the samples."""
+    import numpy as np
+
+    ess = np.asarray(diag.ess[i][:n], np.float64)
+    if n == 0 or not np.any(np.isfinite(ess)):
+        keys = ("greedy_frac", "ess_median", "log10_cost_range", "log10_prior_range")
+        return dict.fromkeys(keys)
+
+    def log10_median(values):
+        v = np.asarray(values[i][:n], np.float64)
+        v = v[np.isfinite(v)]
+        return float(np.median(np.log10(np.maximum(v, 1e-30)))) if v.size else None
+
+    return dict(
+        greedy_frac=float(np.mean(np.asarray(diag.greedy[i][:n]))),
+        ess_median=float(np.nanmedian(ess)),
+        log10_cost_range=log10_median(diag.cost_range),
+        log10_prior_range=log10_median(diag.prior_range),
+    )
 
 
 def rebuild_results(out: Path) -> int:
