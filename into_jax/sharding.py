@@ -116,4 +116,10 @@ def run_episodes_sharded(
         local, mesh=mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False
     )
     out = sharded(_pad(x0s, size), _pad(keys, size))
-    return jax.tree_util.tree_map(lambda a: a[:S], out)
+    # Dropping the padding leaves S rows, which need not divide over the mesh: the
+    # results (small) are replicated, so that no uneven sharding reaches the output
+    # (jax 0.9.2 raises IndivisibleError recovering one under jit).
+    replicated = NamedSharding(mesh, PartitionSpec())
+    return jax.tree_util.tree_map(
+        lambda a: jax.lax.with_sharding_constraint(a[:S], replicated), out
+    )
