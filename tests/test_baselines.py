@@ -107,6 +107,7 @@ def test_swing_up_within_budget(task, method):
     assert np.all(np.abs(angle) < 0.2)
 
 
+@pytest.mark.slow
 def test_new_methods_step_on_a_contact_task():
     """ps, cem, gradshoot: two jitted MPC steps on the finger spinner (small settings).
 

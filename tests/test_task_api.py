@@ -86,9 +86,14 @@ def test_custom_task_accepts_a_loaded_model_and_file(tmp_path):
 # MPPI (the sampler without iLQG). `into-bench run --tasks all --methods all` covers
 # the rest.
 CONTACT_MATRIX = [(n, m) for n in tasks.names() if n != "cartpole" for m in ("into", "mppi")]
+# The default tier keeps one pair (InTO calls everything MPPI does); `-m slow` runs the rest.
+DEFAULT_TIER = (("finger_spinner", "into"),)
 
 
-@pytest.mark.parametrize("name, method", CONTACT_MATRIX)
+@pytest.mark.parametrize(
+    "name, method",
+    [p if p in DEFAULT_TIER else pytest.param(*p, marks=pytest.mark.slow) for p in CONTACT_MATRIX],
+)
 def test_controllers_run_every_contact_task(name, method):
     """A few jitted MPC steps: finite controls of the right shape (small settings)."""
     task = tasks.get(name, horizon=5)
