@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.cli import weight_diagnostics
+
 # Row fields, their meaning and the paper's value where a row does not set it.
 FIELDS = ("lambda_", "noise_sigma", "k", "beta", "around_ilqg", "candidates", "ess_target")
 
@@ -148,7 +150,7 @@ def run_group(task, rows, num_samples, seeds, steps, ess: bool):
     for i, row in enumerate(rows):
         for j, seed in enumerate(seeds):
             n = int(out.steps[i, j])
-            d = jax.tree.map(lambda a, i=i, j=j, n=n: a[i, j, :n], out.diagnostics)
+            d = jax.tree.map(lambda a, i=i: a[i], out.diagnostics)  # [seeds, N] rows
             records.append(
                 dict(
                     **row,
@@ -158,18 +160,10 @@ def run_group(task, rows, num_samples, seeds, steps, ess: bool):
                     steps=n,
                     total_cost=float(out.total_cost[i, j]),
                     guard_steps=int(out.guard_steps[i, j]),
-                    greedy_frac=float(np.mean(d.greedy)) if n else None,
-                    ess_median=float(np.nanmedian(d.ess)) if n else None,
-                    log10_cost_range=_log10_median(d.cost_range),
-                    log10_prior_range=_log10_median(d.prior_range),
+                    **weight_diagnostics(d, j, n),
                 )
             )
     return records, compile_s, run_s
-
-
-def _log10_median(values: np.ndarray) -> float | None:
-    v = values[np.isfinite(values)]
-    return float(np.median(np.log10(np.maximum(v, 1e-30)))) if v.size else None
 
 
 def summarise(records: list[dict]) -> list[dict]:
