@@ -33,9 +33,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_lqr(rev: str):
-    """``into_jax/lqr.py`` at ``rev`` as a fresh module."""
+    """``into_jax/lqr.py`` at ``rev`` as a fresh module.
+
+    ``rev`` is a git revision, ``worktree`` (the file on disk), or a path ending in
+    ``.py`` (a saved copy, for machines whose copy of the tree has no ``.git``).
+    """
     if rev == "worktree":
         source = (ROOT / "into_jax" / "lqr.py").read_text()
+    elif rev.endswith(".py"):
+        source = Path(rev).read_text()
     else:
         source = subprocess.run(
             ["git", "show", f"{rev}:into_jax/lqr.py"],
@@ -44,7 +50,7 @@ def load_lqr(rev: str):
             capture_output=True,
             text=True,
         ).stdout
-    name = f"_lqr_at_{rev.replace('-', '_')}"
+    name = "_lqr_at_" + "".join(c if c.isalnum() else "_" for c in rev)
     spec = importlib.util.spec_from_loader(name, loader=None)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclass/NamedTuple machinery looks modules up

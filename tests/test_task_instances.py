@@ -85,22 +85,32 @@ def test_random_controls_from_the_start_touch_the_spinner():
 
 
 @pytest.mark.parametrize("v0", [(0.3, 0.0), (0.18, -0.24)])
-def test_ball_comes_to_rest_when_not_pushed(v0):
+def test_unpushed_ball_glides_to_rest_on_its_slide_damping_alone(v0):
+    # The authors' floor exerts no force on the ball (see push_object.xml), so the ball
+    # follows the closed form of MuJoCo's Euler step with implicit damping:
+    # v_{n+1} = r v_n with r = m / (m + h b), x_N - x_0 = h v0 r (1 - r^N) / (1 - r).
     m = push_object.make().mj_model
     assert m.opt.gravity[2] == pytest.approx(-9.81)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    np.testing.assert_array_equal(m.dof_frictionloss[3:5], 0.0)
+    mass, b, h, n = 0.6, 3.0, m.opt.timestep, 100  # 1 s
+    np.testing.assert_allclose(m.dof_damping[3:5], b)
     d = mujoco.MjData(m)
     d.qpos[3:5] = push_object.BALL_START
     d.qvel[3:5] = v0
-    for _ in range(100):  # 1 s
+    for _ in range(n):
         mujoco.mj_step(m, d)
-    assert np.linalg.norm(d.qvel[3:5]) < 1e-3
-    # Damping alone would leave 0.3 exp(-5) = 2e-3 m/s: friction is what stops it.
-    m.dof_frictionloss[:] = 0.0
-    d = mujoco.MjData(m)
-    d.qpos[3:5], d.qvel[3:5] = push_object.BALL_START, v0
-    for _ in range(100):
-        mujoco.mj_step(m, d)
-    assert np.linalg.norm(d.qvel[3:5]) > 1e-3
+        assert d.nefc == 0  # nothing but the slides acts on the ball
+    r = mass / (mass + h * b)
+    v0 = np.asarray(v0)
+    np.testing.assert_allclose(d.qvel[3:5], v0 * r**n, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(
+        d.qpos[3:5] - push_object.BALL_START,
+        h * v0 * r * (1 - r**n) / (1 - r),
+        rtol=1e-9,
+        atol=1e-14,
+    )
+    assert np.linalg.norm(d.qvel[3:5]) < 0.01 * np.linalg.norm(v0)  # at rest within 1 s
 
 
 def test_push_arm_is_above_the_floor_and_cannot_touch_it_but_pushes_the_ball():
@@ -114,7 +124,7 @@ def test_push_arm_is_above_the_floor_and_cannot_touch_it_but_pushes_the_ball():
     for g in _geoms(m, push_object.ARM_GEOMS):
         assert d.geom_xpos[g][2] - m.geom_size[g][0] > 0.0
     # The arm, straight along +x and touching the ball's -y side, turns about the base
-    # (u1 = 1, counter-clockwise) and pushes the ball towards +y, against the friction.
+    # (u1 = 1, counter-clockwise) and pushes the ball towards +y.
     d.qpos[:] = [0.0, 0.0, 0.0, 0.42, 0.057]
     d.ctrl[:] = [1.0, 0.0, 0.0]
     for _ in range(100):  # 1 s

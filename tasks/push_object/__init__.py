@@ -1,15 +1,12 @@
 """Push object (the paper's Section V-C).
 
 A 3-link planar arm pushes a ball on x/y slides towards a goal (model:
-``push_object.xml``, which cites the geometry). As in the authors' models the ball
-rests on a floor with gravity on, so friction stops it when it is not pushed.
-Deviation (details and measurements in the XML): the ball keeps its x/y slides (the
-state layout below), so the floor cannot carry its weight, and its Coulomb friction
-with the floor (mu = 0.7) is the slides' dry friction ``frictionloss = mu m g =
-4.12 N``; the floor plane is visual. Measured with C MuJoCo: from 0.3 m/s the ball
-stops after about 4 mm (speed below 1e-8 m/s within 0.2 s); 64 episodes of 300
-steps of held random controls from the start move it more than 1 cm in 15 (at most
-9.9 cm). State ``x = (q1, q2, q3, ball x, ball y, and the 5 velocities)``
+``push_object.xml``, which cites the geometry). As in the authors' model the ball
+sits on a floor with gravity on, on x/y slides with its centre at its radius; there
+the floor contact gives no constraint rows (measured with C MuJoCo, see the XML), so
+the ball is slowed by its slide damping alone (``b = 3``, ``m = 0.6``: time constant
+0.2 s; from 0.3 m/s it glides 6 cm), and our floor plane is visual.
+State ``x = (q1, q2, q3, ball x, ball y, and the 5 velocities)``
 in R^10; start: arm straight along +x, ball at (-0.15, 0.42) at rest (the authors');
 goal: ball at (0.25, -0.22) at rest. (The paper prints the goal as
 ``(0, 0, 0, 0.25, -0.22, 0.022, 0, 0, 0, 0)``; the 0.022 sits on a velocity whose

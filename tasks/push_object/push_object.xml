@@ -4,24 +4,25 @@
      with gears 1 / 1.25 / 1.5, ctrl +-1. A ball (sphere r 0.042, 0.6 kg) on x and y
      slide joints with damping 3; its body sits at (0, 0, 0.042), so qpos = (ball x,
      ball y) and the ball rests on the floor.
-     Floor, gravity and ball-floor friction (the authors' push models have a floor
-     plane and gravity; their models/contact_comp/planar_push_2d.xml, read at commit
-     03530fc, puts the object on x/y slides resting on a ground plane, friction 0.7):
-     a floor plane at z = 0 under the ball, gravity (0, 0, -9.81), friction 0.7.
-     Deviation, and why: the ball keeps the state layout (x/y slides, no z dof), so
-     the floor cannot carry its weight through a joint, and a floor contact then does
-     not give Coulomb friction. Measured with C MuJoCo (from 0.3 m/s along x, 1 s):
-     ball exactly on the floor (distance 0): no constraint rows, speed 2.3e-3 m/s at
-     1 s, the same as slide damping alone (0.3 exp(-5)); ball 2 mm into the floor: it
-     stops within 0.2 mm, a friction bound set by the contact's penetration stiffness,
-     not by the ball's weight. So the ball-floor friction is the slides' dry friction,
-     frictionloss = mu m g = 0.7 * 0.6 * 9.81 = 4.12 N on each slide (Coulomb friction
-     at the ball's true normal force; per axis, so a diagonal slide meets up to sqrt(2)
-     times more), and the floor plane is visual only (no candidate contact). From
-     0.3 m/s the ball then stops within 1 s after about 4 mm
-     (tests/test_task_instances.py). The arm's joints are about z, so gravity does no
-     work on it; the arm (base at z = 0.042, the ball's centre height) is 0.022 m above
-     the floor at its lowest, collides with the ball only, and still pushes it.
+     Floor, gravity and ball-floor contact, as the authors built them: their push model
+     (models/contact_comp/point_mass_tendon.xml, loaded by
+     app/tasks/par_mppi_ilqr_planar_push_2d.cpp; read at commits 03530fc / 5e774e7)
+     has a ground plane, gravity on, friction 0.7, and the ball on x/y slides (damping
+     3, no frictionloss) with its centre at z = its radius, i.e. exactly on the plane.
+     Measured with C MuJoCo 4.0.1 on that geometry (from 0.3 m/s, 1 s, their 0.005 s
+     step): the sphere-plane contact is found (ncon = 1) but yields no constraint rows
+     (nefc = 0: the slides give the contact normal no dof), and the ball travels
+     0.0596 m, exactly the damping-only value 0.3 (m/b)(1 - exp(-bt/m)); pressing it
+     0.1 mm into the plane instead stops it within 0.4 mm, a friction bound set by the
+     penetration stiffness, not by its weight. So in the authors' simulation the floor
+     exerts no force and the ball is slowed by its slide damping alone (time constant
+     m/b = 0.2 s), which is what this model does: damping 3, frictionloss 0, and the
+     floor plane visual only (no candidate contact, so MJX cannot add a row that C
+     would not). (An earlier version of this file put mu m g = 4.12 N of dry friction
+     on each slide, reading DESIGN.md's "friction stops the ball" literally; no method
+     moved the ball against it.) The arm's joints are about z, so gravity does no work
+     on it; the arm (base at z = 0.042, the ball's centre height) is 0.022 m above the
+     floor at its lowest and collides with the ball only.
      Walls: four planes at x = +-0.61 and y = +-0.61, facing inwards.
      Collisions (contype/conaffinity bits): arm-ball and ball-walls only:
      3 capsule-sphere and 4 plane-sphere candidates. condim 3: the ball has no
@@ -66,8 +67,8 @@
       </body>
     </body>
     <body name="ball" pos="0 0 0.042">
-      <joint name="ball_x" type="slide" axis="1 0 0" damping="3" frictionloss="4.12"/>
-      <joint name="ball_y" type="slide" axis="0 1 0" damping="3" frictionloss="4.12"/>
+      <joint name="ball_x" type="slide" axis="1 0 0" damping="3"/>
+      <joint name="ball_y" type="slide" axis="0 1 0" damping="3"/>
       <geom name="ball" type="sphere" size="0.042" mass="0.6"
             contype="1" conaffinity="2" rgba="1 0.5 0 1"/>
     </body>
