@@ -19,7 +19,8 @@ Rows (each with its compile time), per task:
 
 Every figure is the median of ``--repeats`` calls after one warm-up call (episodes:
 ``--episode-repeats``), timed with ``block_until_ready``; compile time is
-``lower().compile()`` wall time. ``--out`` is rewritten (atomically) after every
+``lower().compile()`` wall time, and ``trace_s`` its tracing and lowering part (the
+rest is XLA's compile). ``--out`` is rewritten (atomically) after every
 row, so a run cut off by a time limit keeps what it measured; ``--resume`` skips
 rows already in ``--out``. ``--json`` writes, at the end, a summary for CI: the
 versions, each row's median and compile time, and the printed ratios as numbers
@@ -39,17 +40,25 @@ import jax
 import jax.numpy as jnp
 
 
-def _time(fn, *args, repeats):
+def _lower_and_compile(jitted, *args):
+    """(compiled, total seconds, seconds of tracing + lowering alone)."""
     t0 = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    compile_s = time.perf_counter() - t0
+    lowered = jitted.lower(*args)
+    trace_s = time.perf_counter() - t0
+    compiled = lowered.compile()
+    return compiled, time.perf_counter() - t0, trace_s
+
+
+def _time(fn, *args, repeats):
+    """(compile seconds, median call seconds, trace + lowering seconds)."""
+    compiled, compile_s, trace_s = _lower_and_compile(jax.jit(fn), *args)
     jax.block_until_ready(compiled(*args))
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - t0)
-    return compile_s, statistics.median(times)
+    return compile_s, statistics.median(times), trace_s
 
 
 def floor_rollout(task, K, T, repeats):
@@ -124,9 +133,7 @@ def method_step(task, method, repeats):
     ctrl = into_jax.make_controller(method, task)
     step = into_jax.make_mpc_step(task, ctrl)
     state, x, key = ctrl.init(), task.x0, jax.random.PRNGKey(0)
-    t0 = time.perf_counter()
-    step.lower(state, x, key).compile()
-    compile_s = time.perf_counter() - t0
+    _, compile_s, trace_s = _lower_and_compile(step, state, x, key)
     out = step(state, x, key)
     jax.block_until_ready(out)
     times = []
@@ -135,7 +142,7 @@ def method_step(task, method, repeats):
         u, state, _, x = step(state, x, jax.random.PRNGKey(i))
         jax.block_until_ready(x)
         times.append(time.perf_counter() - t0)
-    return compile_s, statistics.median(times)
+    return compile_s, statistics.median(times), trace_s
 
 
 def episodes(task, method, num_seeds, num_steps, repeats):
@@ -254,7 +261,10 @@ def summary(meta: dict, rows: list[dict]) -> dict:
     return dict(
         meta=meta,
         rows=[
-            {k: r.get(k) for k in ("task", "what", "K", "T", "seeds", "median_s", "compile_s")}
+            {
+                k: r.get(k)
+                for k in ("task", "what", "K", "T", "seeds", "median_s", "compile_s", "trace_s")
+            }
             for r in rows
         ],
         ratios=[{k: v for k, v in r.items() if k != "text"} for r in ratio_values(rows)],
@@ -352,8 +362,8 @@ def main(argv=None):
         key = (row["task"], row["what"], row["K"], row["T"], row.get("seeds"))
         if key in done:
             return
-        c, t = fn(*args)
-        rows.append(dict(row, compile_s=c, median_s=t))
+        c, t, trace = fn(*args)
+        rows.append(dict(row, compile_s=c, median_s=t, trace_s=trace))
         done.add(key)
         print(rows[-1], flush=True)
         if a.out:
@@ -397,8 +407,9 @@ def main(argv=None):
                 r["task"] == name and r["what"] == "ilqg.solve, 1 iteration" for r in rows
             )
             if not done_pieces:
-                for what, (c, t) in ilqg_pieces(task, a.repeats).items():
-                    rows.append(dict(task=name, what=what, K=1, T=T, compile_s=c, median_s=t))
+                for what, (c, t, trace) in ilqg_pieces(task, a.repeats).items():
+                    row = dict(task=name, what=what, K=1, T=T, compile_s=c, median_s=t)
+                    rows.append(dict(row, trace_s=trace))
                     print(rows[-1], flush=True)
                 if a.out:
                     _write(a.out, meta, rows)
