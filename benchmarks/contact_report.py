@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import sys
 import time
 
 import jax
@@ -67,9 +68,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--out")
     a = p.parse_args(argv)
-    from benchmarks.cli import setup_compilation_cache
-
-    setup_compilation_cache()
+    cache = into_jax.enable_compilation_cache()
+    print(f"JAX compilation cache: {cache} (set INTO_JAX_CACHE_DIR to move it)", file=sys.stderr)
     rows = []
     for name in a.tasks.split(","):
         task = tasks.get(name, episode_steps=a.steps)

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.cli import weight_diagnostics
+from benchmarks.runner import weight_diagnostics
 
 # Row fields, their meaning and the paper's value where a row does not set it.
 FIELDS = ("lambda_", "noise_sigma", "k", "beta", "around_ilqg", "candidates", "ess_target")

@@ -180,7 +180,7 @@ def _write(path, meta, rows):
 
 
 def _write_json(path, obj) -> None:
-    from benchmarks.cli import atomic_write
+    from benchmarks.store import atomic_write
 
     atomic_write(Path(path), json.dumps(obj, indent=1) + "\n")
 

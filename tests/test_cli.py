@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import cli, report, video
+from benchmarks import cli, report, runner, video
 
 DATA = Path(__file__).parent / "data" / "small_results"
 TINY = ["--set", "task.horizon=5", "--set", "task.episode_steps=8"]
@@ -69,7 +69,7 @@ def _records(out: Path) -> list[dict]:
 
 
 # -- run ---------------------------------------------------------------------------------
-def test_run_writes_jsonl_and_manifest(base_run, capsys):
+def test_run_writes_jsonl_and_manifest(base_run):
     recs = _records(base_run)
     assert len(recs) == 4
     for r in recs:
@@ -101,7 +101,6 @@ def test_run_writes_jsonl_and_manifest(base_run, capsys):
     assert pair["hyperparameters"]["lambda_"] == 0.1
     assert pair["task_config"]["horizon"] == 5 and pair["task_config"]["episode_steps"] == 8
     assert man["compilation_cache_dir"] == os.environ["INTO_JAX_CACHE_DIR"]
-    assert "JAX compilation cache" in capsys.readouterr().err or True
 
 
 def test_existing_out_needs_resume_or_overwrite(base_run, capsys):
@@ -111,11 +110,21 @@ def test_existing_out_needs_resume_or_overwrite(base_run, capsys):
     assert "--resume" in capsys.readouterr().err
 
 
-def test_resume_after_failure(base_run, tmp_path):
-    out = tmp_path / "c"
-    with pytest.raises(SystemExit) as e:
-        cli.main(["run", *RUN, "--out", str(out), "--_fail-after", "1"])
-    assert e.value.code == 3
+def test_resume_after_failure(base_run, tmp_path, monkeypatch):
+    # The run dies in its second pair: the first pair's part is on disk.
+    out, real, ran = tmp_path / "c", runner.run_pair, []
+
+    def fail_after_one(pair, *args, **kwargs):
+        if ran:
+            raise RuntimeError(f"injected failure in {pair.key}")
+        ran.append(pair.key)
+        return real(pair, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(runner, "run_pair", fail_after_one)
+        with pytest.raises(RuntimeError, match=r"injected failure in cartpole__mppi\[num_"):
+            cli.main(["run", *RUN, "--out", str(out)])
+    assert ran == ["cartpole__mppi"]
     parts = sorted((out / "parts").glob("*.jsonl"))
     assert [p.name for p in parts] == ["cartpole__mppi.jsonl"]
     assert not list((out / "parts").glob("*.tmp"))
@@ -135,13 +144,15 @@ def test_resume_after_failure(base_run, tmp_path):
     assert e.value.code == 2
 
 
-def test_deterministic(base_run, tmp_path, monkeypatch):
+def test_deterministic(base_run, tmp_path, monkeypatch, capsys):
     # A fresh trace and compile (no in-process reuse) gives identical costs.
-    monkeypatch.setattr(cli, "_PROGRAMS", {})
+    monkeypatch.setattr(runner, "_PROGRAMS", {})
     args = [a if a != "mppi,mppi[num_samples=4]" else "mppi" for a in RUN]
     args[args.index("--step-timing-calls") + 1] = "0"
     out = tmp_path / "b"
     assert cli.main(["run", *args, "--out", str(out)]) == 0
+    # The run names the compilation cache it uses (the folder the manifest records).
+    assert f"JAX compilation cache: {os.environ['INTO_JAX_CACHE_DIR']} (" in capsys.readouterr().err
     again = {r["seed"]: (r["cost"], r["steps"], r["success"]) for r in _records(out)}
     first = {
         r["seed"]: (r["cost"], r["steps"], r["success"])
@@ -375,7 +386,7 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
     )
     import tasks as task_registry
 
-    pairs = cli._standard_pairs(parser, args)(task_registry, methods, {}, {})
+    pairs = cli.standard_pairs(parser, args.tasks, args.methods)(task_registry, methods, {}, {})
     assert [p.method for p in pairs] == [
         "into",
         "mppi",

@@ -10,12 +10,11 @@ import os
 import subprocess
 import sys
 import time
-import types
 from pathlib import Path
 
 import pytest
 
-from benchmarks import cli
+from benchmarks import cli, runner
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).parent / "data" / "small_results"
@@ -176,7 +175,7 @@ def test_second_run_into_a_locked_folder_exits_2(command, held_lock, monkeypatch
 
     import tasks
 
-    monkeypatch.setattr(cli, "build", no_build)
+    monkeypatch.setattr(runner, "build", no_build)
     monkeypatch.setattr(tasks, "get", no_build)
     argv = (
         [*RUN, "--out", str(out)]
@@ -267,10 +266,16 @@ def test_long_labels_get_short_part_names(tmp_path):
 # -- corrupt manifest on --resume ------------------------------------------------------------
 def test_corrupt_manifest_is_kept_beside_the_new_one(tmp_path, capsys):
     (tmp_path / "manifest.json").write_text('{"commands": ["into-bench run', encoding="utf-8")
-    args = types.SimpleNamespace(
-        label="cpu", devices=1, device_list=[], seed_list=[0], step_timing_calls=0
+    cli.write_manifest(
+        tmp_path,
+        {"cartpole__mppi": {"seeds": [0]}},
+        ["run"],
+        label="cpu",
+        seeds=[0],
+        devices_used=[],
+        step_timing_calls=0,
+        cache_dir="",
     )
-    cli.write_manifest(tmp_path, args, {"cartpole__mppi": {"seeds": [0]}}, ["run"], "")
     kept = list(tmp_path.glob("manifest.json.corrupt-*"))
     assert len(kept) == 1
     assert kept[0].read_text(encoding="utf-8") == '{"commands": ["into-bench run'

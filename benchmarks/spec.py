@@ -1,0 +1,311 @@
+"""What ``into-bench`` runs: method labels, ``--set`` overrides, the run spec and its
+fingerprint.
+
+Layering (no import circles): :mod:`benchmarks.spec` <- :mod:`benchmarks.store` <-
+:mod:`benchmarks.runner` <- :mod:`benchmarks.cli`. This module imports none of the
+other three; it reads only the task and method registries (lazily, inside
+functions, so that importing it does not import JAX).
+
+Two syntaxes are parsed here:
+
+* ``--set scope.key=JSON`` (:func:`parse_sets`): ``scope`` is ``task`` or a method;
+* method labels ``name[k=v,...]`` (:func:`parse_method_spec`), values JSON or a bare
+  identifier (a string); a bare item without ``=`` names a preset (``into[paper]``).
+
+A :class:`Pair` is one (task, method variant); :func:`pair_settings` is what the
+manifest records for it, and :func:`fingerprint` of those settings is what a
+``--resume`` must match. Errors in the user's input go through ``parser.error``
+(exit status 2, one line naming the argument).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+
+# --------------------------------------------------------------------------------------
+# JSON
+# --------------------------------------------------------------------------------------
+def to_jsonable(value: Any) -> Any:
+    """Converts numpy/jax values, tuples and non-finite floats to plain JSON values."""
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if value is None or isinstance(value, str):
+        return value
+    if hasattr(value, "shape") and hasattr(value, "dtype"):  # numpy / jax arrays
+        return to_jsonable(np.asarray(value).tolist())
+    return repr(value)
+
+
+def dumps(obj: Any, **kwargs: Any) -> str:
+    return json.dumps(to_jsonable(obj), allow_nan=False, **kwargs)
+
+
+# --------------------------------------------------------------------------------------
+# Part file names
+# --------------------------------------------------------------------------------------
+def safe_name(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._=+\[\]-]", "_", label)
+
+
+# File names may have 255 bytes; leave room for ".jsonl" and the temporary suffix
+# ".<pid>.<hex>.tmp".
+MAX_PART_STEM = 180
+
+
+def part_stem(key: str) -> str:
+    """``safe_name(key)``, or for a long key its first characters + ``~`` + a hash."""
+    name = safe_name(key)
+    if len(name) <= MAX_PART_STEM:
+        return name
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    return name[: MAX_PART_STEM - len(digest) - 1] + "~" + digest
+
+
+# --------------------------------------------------------------------------------------
+# Parsing: lists, --set, method labels
+# --------------------------------------------------------------------------------------
+def parse_list(
+    parser: argparse.ArgumentParser,
+    value: str,
+    known: Sequence[str],
+    what: str,
+    flag: str | None = None,
+):
+    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; unknown -> exit 2.
+
+    ``flag`` is the option named in messages (default ``--<what>``).
+    """
+    flag = flag or f"--{what}"
+    if value.strip() == "all":
+        return list(known)
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        parser.error(f"{flag}: no {what} given")
+    bad = [n for n in names if n not in known]
+    if bad:
+        parser.error(
+            f"{flag}: unknown {what[:-1]} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
+        )
+    return list(dict.fromkeys(names))
+
+
+def parse_sets(
+    parser: argparse.ArgumentParser, items: Sequence[str] | None, method_names: Sequence[str]
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """``["into.lambda_=0.2", "task.horizon=10"]`` -> (task overrides, method overrides)."""
+    task_over: dict[str, Any] = {}
+    method_over: dict[str, dict[str, Any]] = {}
+    for item in items or ():
+        target, sep, raw = item.partition("=")
+        scope, dot, key = target.strip().partition(".")
+        if not sep or not dot or not key:
+            parser.error(f"--set {item!r}: expected method.key=value or task.key=value")
+        if scope != "task" and scope not in method_names:
+            parser.error(
+                f"--set {item!r}: unknown scope {scope!r}; use 'task' or one of "
+                f"{', '.join(method_names)}"
+            )
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError as err:
+            parser.error(
+                f"--set {item!r}: value {raw!r} is not JSON ({err.msg}); numbers as 0.2, "
+                "booleans as true/false, strings quoted: --set 'into.covariance=\"schur\"'"
+            )
+        (task_over if scope == "task" else method_over.setdefault(scope, {}))[key] = value
+    return task_over, method_over
+
+
+def split_methods(text: str) -> list[str]:
+    """Splits ``"into,into[k=0.5,beta=0.01]"`` on the commas outside brackets."""
+    items, depth, cur = [], 0, ""
+    for ch in text:
+        depth += {"[": 1, "]": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            items.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    items.append(cur)
+    return [i.strip() for i in items if i.strip()]
+
+
+_BARE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dict[str, Any]]:
+    """``"into[k=0.5,covariance=schur]"`` -> ``("into", {"k": 0.5, "covariance": "schur"})``.
+
+    Values are JSON (``json.loads``); a bare identifier (``schur``) is taken as a string.
+    A bare item without ``=`` names a preset: ``into[paper]`` -> ``{"preset": "paper"}``.
+    """
+    m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
+    if not m:
+        parser.error(f"--methods: cannot parse {spec!r}; expected NAME or NAME[key=value,...]")
+    name, body = m.group(1), m.group(2)
+    if name not in known:
+        parser.error(f"--methods: unknown method {name!r}; known: {', '.join(known)}")
+    overrides: dict[str, Any] = {}
+    for item in split_methods(body or ""):
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep and _BARE.match(key):
+            # A bare word names a preset: into[paper], into[recommended].
+            from into_jax import methods
+
+            if key not in methods.presets(name):
+                parser.error(
+                    f"--methods {spec!r}: unknown preset {key!r} of {name}; "
+                    f"known: {', '.join(methods.presets(name))}"
+                )
+            overrides["preset"] = key
+            continue
+        if not sep or not key:
+            parser.error(f"--methods {spec!r}: expected key=value, got {item!r}")
+        raw = raw.strip()
+        try:
+            overrides[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            if not _BARE.match(raw):
+                parser.error(f"--methods {spec!r}: value {raw!r} of {key} is not JSON")
+            overrides[key] = raw
+    return name, overrides
+
+
+# --------------------------------------------------------------------------------------
+# The run spec
+# --------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Pair:
+    """One (task, method variant): all its seeds run as one compiled program."""
+
+    task: str
+    method: str
+    label: str
+    overrides: dict  # controller hyperparameter overrides
+    task_overrides: dict
+
+    @property
+    def key(self) -> str:
+        return f"{self.task}__{self.label}"
+
+    @property
+    def part_name(self) -> str:
+        return part_stem(self.key) + ".jsonl"
+
+
+def method_pairs(parser, task_names, specs, task_over, method_over) -> list[Pair]:
+    """Pairs for ``task_names`` x method ``specs``; ``--set`` applies below the spec's own."""
+    from into_jax import methods
+
+    pairs = []
+    for t in task_names:
+        for spec in specs:
+            name, own = parse_method_spec(parser, spec, methods.names())
+            label = spec.replace(" ", "")
+            pairs.append(
+                Pair(t, name, label, {**method_over.get(name, {}), **own}, dict(task_over))
+            )
+    return pairs
+
+
+def method_defaults(method: str) -> dict[str, Any]:
+    """The defaults a method's factory fills in for what ``methods.hyperparameters``
+    leaves unset: its keyword defaults (e.g. InTO's ``k``, ``covariance``) and, for
+    the methods that run iLQG, :class:`into_jax.ilqg.ILQGParams`' defaults."""
+    from into_jax import methods
+    from into_jax.ilqg import ILQGParams
+
+    valid = methods.valid_keys(method)  # checks the name
+    own = methods.METHODS[method].__kwdefaults__ or {}
+    out = {k: v for k, v in own.items() if k in valid}
+    if all(k in valid for k in ILQGParams._fields):
+        out.update(ILQGParams._field_defaults)
+    return out
+
+
+def effective_hyperparameters(method: str, task, overrides: dict) -> dict[str, Any]:
+    """``methods.hyperparameters`` (the task's defaults and the overrides), filled in
+    with :func:`method_defaults`: every setting the controller runs with."""
+    from into_jax import methods
+
+    return {**method_defaults(method), **methods.hyperparameters(method, task, **overrides)}
+
+
+def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
+    """What the manifest records for a pair (and what ``--resume`` must match)."""
+    import tasks as task_registry
+    from into_jax import methods
+
+    config = {**task_registry.default_config(pair.task), **pair.task_overrides}
+    return to_jsonable(
+        dict(
+            task=pair.task,
+            method=pair.method,
+            label=pair.label,
+            overrides=pair.overrides,
+            task_overrides=pair.task_overrides,
+            hyperparameters=methods.hyperparameters(pair.method, task, **pair.overrides),
+            effective_hyperparameters=effective_hyperparameters(pair.method, task, pair.overrides),
+            task_config=config,
+            seeds=list(seeds),
+            episode_steps=task.episode_steps,
+            horizon=task.horizon,
+            dt=task.dt,
+        )
+    )
+
+
+def fingerprint(settings: dict[str, Any]) -> str:
+    return hashlib.sha256(dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------
+# The ablation design
+# --------------------------------------------------------------------------------------
+def _fmt(v: float) -> str:
+    return json.dumps(float(v)) if v != int(v) else json.dumps(float(v)).rstrip("0").rstrip(".")
+
+
+def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
+    """InTO variants: sample_around, covariance, k in {0, 0.5, 1}, beta x {0.1, 1, 10}.
+
+    ``methods`` is the method registry (:mod:`into_jax.methods`), passed in by the
+    caller."""
+    hyper = {**method_defaults("into"), **methods.hyperparameters("into", task, **base)}
+    variants: list[tuple[str, dict]] = [("into", {})]
+    for key, values in (("sample_around", ("previous", "ilqg")), ("covariance", ("quu", "schur"))):
+        variants += [(f"into[{key}={v}]", {key: v}) for v in values]
+    variants += [(f"into[k={_fmt(k)}]", {"k": k}) for k in (0.0, 0.5, 1.0)]
+    beta = hyper.get("beta")
+    if isinstance(beta, (int, float)) and not isinstance(beta, bool):
+        variants += [
+            (f"into[beta={float(beta) * f:.3g}]", {"beta": float(f"{float(beta) * f:.3g}")})
+            for f in (0.1, 1.0, 10.0)
+        ]
+    specs, seen = [], []
+    for label, extra in variants:  # drop variants equal to the baseline (or each other)
+        full = {**hyper, **extra}
+        if full not in seen:
+            seen.append(full)
+            specs.append(label)
+    return specs
