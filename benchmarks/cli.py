@@ -7,7 +7,7 @@ Subcommands::
                       (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]   (seeds split over N devices; default all)
-    into-bench table  DIR [--out FILE.md]
+    into-bench table  DIR [DIR ...] [--out FILE.md]
     into-bench plot   DIR [--out PLOTDIR]
     into-bench video  --task T --method M --seed S --out FILE.mp4 [--steps N]
     into-bench ablate --task T --seeds N --out DIR
@@ -267,8 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     _common_run_args(p, seeds_default=None)
 
-    p = sub.add_parser("table", help="markdown Table I of DIR beside the paper's")
-    p.add_argument("dir")
+    p = sub.add_parser(
+        "table", help="markdown Table I of DIR (or of several DIRs together) beside the paper's"
+    )
+    p.add_argument("dir", nargs="+", help="results folder(s); episodes may not repeat across them")
     p.add_argument("--out", help="also write the markdown to this file")
 
     p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)")
@@ -422,7 +424,20 @@ def cmd_ablate(parser, args, argv) -> int:
 def cmd_table(parser, args, argv) -> int:
     from benchmarks import report
 
-    records, manifest = load_results(parser, args.dir)
+    records, manifests, where = [], [], {}
+    for folder in dict.fromkeys(args.dir):  # a folder named twice counts once
+        recs, manifest = load_results(parser, folder)
+        for r in recs:  # one (task, label, seed) may come from one folder only
+            key = (r["task"], r["label"], r["seed"])
+            if key in where and where[key] != folder:
+                parser.error(
+                    f"{folder}: {key[0]} / {key[1]} / seed {key[2]} is also in {where[key]};"
+                    " give each episode once"
+                )
+            where[key] = folder
+        records += recs
+        manifests.append(manifest)
+    manifest = manifests[0] if len(manifests) == 1 else manifests
     if args.out:
         target = Path(args.out)
         if target.is_dir():

@@ -450,7 +450,8 @@ def claims_markdown(stats: dict) -> str:
     return "\n".join(lines)
 
 
-def _settings_line(stats: dict, manifest: dict | None) -> str:
+def _settings_line(stats: dict, manifest: dict | list[dict] | None) -> str:
+    """One line of what the table holds; ``manifest`` may be one per results folder."""
     seeds = sorted({s["n"] for s in stats.values()})
     budgets = sorted({s["episode_steps"] for s in stats.values() if s["episode_steps"]})
     bits = [f"episodes per entry: {', '.join(map(str, seeds))}"]
@@ -459,17 +460,27 @@ def _settings_line(stats: dict, manifest: dict | None) -> str:
     costs = sorted({str(s["costs"]) for s in stats.values() if s.get("costs")})
     if costs:
         bits.append(f"cost set: {', '.join(costs)}")
-    if manifest:
-        bits.append(f"label: {manifest.get('label')}")
-        if manifest.get("device_kind"):
-            bits.append(f"device: {manifest['device_kind']}")
-        if manifest.get("git_commit"):
-            bits.append(f"commit: {str(manifest['git_commit'])[:10]}")
+    manifests = [m for m in (manifest if isinstance(manifest, list) else [manifest]) if m]
+
+    def each(key, cut=None):
+        values = [str(m[key])[:cut] for m in manifests if m.get(key)]
+        return ", ".join(dict.fromkeys(values))
+
+    if manifests:
+        bits.append(f"label: {', '.join(dict.fromkeys(str(m.get('label')) for m in manifests))}")
+        if each("device_kind"):
+            bits.append(f"device: {each('device_kind')}")
+        if each("git_commit"):
+            bits.append(f"commit: {each('git_commit', 10)}")
     return "; ".join(bits)
 
 
-def full_report(records: Iterable[dict], manifest: dict | None = None) -> str:
-    """Markdown: our Table I, the paper's Table I, per-variant rows, the claims."""
+def full_report(records: Iterable[dict], manifest: dict | list[dict] | None = None) -> str:
+    """Markdown: our Table I, the paper's Table I, per-variant rows, the claims.
+
+    ``manifest``: the run's manifest, or a list of them when the records come from
+    several results folders.
+    """
     records = list(records)
     stats = summarize(records)
     tasks = list(dict.fromkeys(t for t, _ in _order(stats)))

@@ -324,6 +324,28 @@ def test_table(tmp_path, capsys):
     assert verdicts["iLQG is best on cartpole (lowest cost)"] in (report.HOLDS, report.FAILS)
 
 
+def test_table_of_several_folders_joins_them_and_refuses_a_repeated_episode(tmp_path, capsys):
+    # A second folder with the same episodes under another task name joins the table;
+    # the same episodes in two folders are refused (exit 2, naming both folders).
+    other = tmp_path / "other"
+    other.mkdir()
+    lines = (DATA / "results.jsonl").read_text().splitlines()
+    renamed = [json.dumps({**json.loads(line), "task": "push_object"}) for line in lines]
+    (other / "results.jsonl").write_text("\n".join(renamed) + "\n")
+    assert cli.main(["table", str(DATA), str(other), str(DATA)]) == 0
+    text = capsys.readouterr().out
+    claims = text.split("qualitative claims")[-1]
+    assert "push_object" in claims and "cartpole" in claims
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "results.jsonl").write_text((DATA / "results.jsonl").read_text())
+    with pytest.raises(SystemExit) as e:
+        cli.main(["table", str(DATA), str(copy)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert str(copy) in err and str(DATA) in err and "seed 0" in err
+
+
 def test_table_missing_dir(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["table", str(tmp_path)])
