@@ -252,3 +252,25 @@ def test_bad_weights_on_a_contact_task_name_its_sizes():
         tasks.get("obstacle_avoidance", R=[1.0, 1.0])
     with pytest.raises(ValueError, match=r"Q: expected a diagonal of length 10 or a 10x10"):
         tasks.get("push_object", Q=[1.0] * 6)
+
+
+def test_straight_arm_meets_each_obstacle_where_the_closed_form_frame_points_at_it():
+    # benchmarks/obstacle_course.py's sweep: with q2 = q3 = 0 the arm points along
+    # phi1 = pi/2 + ref - q1 (ref = -90 rad), so it is centred on an obstacle at angle
+    # theta where q1 = pi/2 - 90 - theta (mod 2 pi); six crossings lie between start
+    # and goal, the last one ending before the goal.
+    from benchmarks.obstacle_course import touching_intervals
+
+    m = obstacle_avoidance.make().mj_model
+    step = 0.005
+    intervals = touching_intervals(step)
+    crossings = sorted(iv for ivs in intervals.values() for iv in ivs)
+    assert len(crossings) == 6
+    assert crossings[-1][1] < obstacle_avoidance.GOAL_Q1
+    for name, ivs in intervals.items():
+        x, y = m.geom_pos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)][:2]
+        base = (np.pi / 2 - 90.0 - np.arctan2(y, x)) % (2 * np.pi)
+        for lo, hi in ivs:
+            centre = 0.5 * (lo + hi)
+            n = round((centre - base) / (2 * np.pi))
+            assert abs(centre - (base + 2 * np.pi * n)) < 2 * step, (name, lo, hi)
