@@ -7,6 +7,13 @@ Public API::
     controller = into_jax.make_controller("into", task)
     episode = jax.jit(lambda x0, key: into_jax.run_episode(task, controller, x0, key))
     result = episode(task.x0, jax.random.PRNGKey(0))
+
+Names: ``into_jax.into``, ``mppi``, ``naive``, ``ps``, ``cem``, ``gradshoot`` and
+``into_adaptive`` are the controller factories (functions: ``into_jax.into(task, ...)``
+is a documented call); their modules stay importable (``from into_jax.into import
+sampler_controller``). Every other name is a module, ``into_jax.ilqg`` included
+(``ilqg.solve``, ``ilqg.make_params``; its factory is ``ilqg_controller``). One rule
+for all would break documented calls; ``docs/DESIGN.md`` says which.
 """
 
 from into_jax._mjx_import import import_mjx_quietly
@@ -15,11 +22,13 @@ import_mjx_quietly()  # before any module below imports mujoco.mjx
 
 from into_jax import (
     adaptive,
+    checks,
     derivatives,
     dynamics,
     ilqg,
     inspection,
     lqr,
+    mixing,
     mpc,
     plotting,
     render,
@@ -27,6 +36,7 @@ from into_jax import (
     sampler,
     sharding,
     temperature,
+    weights,
 )
 from into_jax.adaptive import into_adaptive
 from into_jax.cache import enable_compilation_cache
@@ -60,6 +70,7 @@ __all__ = [
     "Trajectory",
     "adaptive",
     "cem",
+    "checks",
     "derivatives",
     "dynamics",
     "enable_compilation_cache",
@@ -76,6 +87,7 @@ __all__ = [
     "make_mpc_step",
     "make_task",
     "method_names",
+    "mixing",
     "mpc",
     "mppi",
     "naive",
@@ -94,5 +106,6 @@ __all__ = [
     "sharding",
     "shift_plan",
     "temperature",
+    "weights",
 ]
 __version__ = "0.1.0"

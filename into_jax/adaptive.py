@@ -45,78 +45,18 @@ iLQG term's precision in the weights scales as ``k / beta``, about ``exp(-2a)`` 
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
-import jax
-import jax.numpy as jnp
-
-from into_jax.controller import Controller, check_positive
+# The rule's arithmetic is the leaf module into_jax.mixing (into.py uses it, and this
+# module's into_adaptive is a configuration of into.py's sampler_controller); the
+# names below stay importable from here, where they used to live.
+from into_jax.checks import check_beta_max_factor as check_beta_max_factor
+from into_jax.checks import check_unit as check_unit
+from into_jax.controller import Controller
+from into_jax.into import sampler_controller
+from into_jax.mixing import MixingInfo as MixingInfo
+from into_jax.mixing import agreement_mixing as agreement_mixing
 from into_jax.task import Task
-
-
-class MixingInfo(NamedTuple):
-    """The adaptive rule's decision this step.
-
-    Attributes:
-      k: the mixing used ``[]``. beta_factor: ``beta / beta_0`` ``[]``.
-      advantage: ``a`` above ``[]``. ilqg_cost: ``S(u_iLQG)`` ``[]``.
-    """
-
-    k: jax.Array
-    beta_factor: jax.Array
-    advantage: jax.Array
-    ilqg_cost: jax.Array
-
-
-def check_unit(name: str, value: Any) -> float:
-    """A number in ``[0, 1]``, as a float; a traced value (inside ``jit``) passes as is."""
-    if isinstance(value, jax.core.Tracer):
-        return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{name}: expected a number in [0, 1], got {value!r}") from err
-    if not 0.0 <= v <= 1.0:
-        raise ValueError(f"{name}: must be in [0, 1], got {value!r}")
-    return v
-
-
-def agreement_mixing(
-    sample_costs: jax.Array,
-    ilqg_cost: jax.Array,
-    *,
-    k_max: float = 1.0,
-    k_min: float = 0.0,
-    adapt_beta: bool = True,
-    beta_max_factor: float = 1e3,
-) -> MixingInfo:
-    """The agreement rule (module docstring): ``(k, beta / beta_0)`` from the costs.
-
-    Args:
-      sample_costs: inference costs of the samples ``[K]`` (non-finite ignored).
-      ilqg_cost: inference cost of iLQG's plan ``[]``.
-      k_max, k_min: bounds of ``k``, ``0 <= k_min <= k_max <= 1``.
-      adapt_beta: widen ``beta`` by ``exp(a)`` (else ``beta_factor = 1``).
-      beta_max_factor: upper bound of ``beta / beta_0`` (``>= 1``).
-    """
-    finite = jnp.isfinite(sample_costs)
-    s_best = jnp.min(jnp.where(finite, sample_costs, jnp.inf))
-    s_med = jnp.nanmedian(jnp.where(finite, sample_costs, jnp.nan))
-    floor = 1e-6 * (1.0 + jnp.abs(s_best))
-    spread = jnp.maximum(s_med - s_best, floor)
-    gap = jnp.maximum(ilqg_cost - s_best, 0.0)
-    a = jnp.where(jnp.isfinite(ilqg_cost), gap / spread, jnp.inf)
-    # No finite sample: nothing contradicts iLQG (and the sampler's mean is unused).
-    a = jnp.where(jnp.any(finite), a, 0.0)
-    k = k_min + (k_max - k_min) * jnp.exp(-a)
-    factor = jnp.minimum(jnp.exp(jnp.minimum(a, 80.0)), beta_max_factor) if adapt_beta else 1.0
-    dtype = sample_costs.dtype
-    return MixingInfo(
-        k.astype(dtype),
-        jnp.asarray(factor, dtype),
-        jnp.where(jnp.isfinite(a), a, jnp.finfo(dtype).max).astype(dtype),
-        ilqg_cost.astype(dtype),
-    )
 
 
 def into_adaptive(
@@ -147,8 +87,6 @@ def into_adaptive(
       noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
       **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
     """
-    from into_jax.into import sampler_controller
-
     return sampler_controller(
         task,
         num_samples=num_samples,
@@ -166,10 +104,3 @@ def into_adaptive(
         covariance=covariance,
         ilqg_kwargs=ilqg_kwargs,
     )
-
-
-def check_beta_max_factor(value: Any) -> float:
-    v = check_positive("beta_max_factor", value)
-    if v < 1.0:
-        raise ValueError(f"beta_max_factor: must be >= 1, got {value!r}")
-    return v

@@ -27,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from into_jax.controller import Controller, check_int, check_positive, shift_plan
+from into_jax.checks import check_int, check_positive
+from into_jax.controller import Controller, shift_plan
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 
@@ -47,12 +48,29 @@ class CEMInfo(NamedTuple):
       elite_cost: mean cost of the last round's elites ``[]``.
       mean_std: mean of ``std`` after the update ``[]``.
       num_excluded: samples with a non-finite cost in the last round ``[]``.
-      fallback: some round had fewer than ``num_elites`` finite samples ``[]``.
+      fallback: some round had fewer than ``num_elites`` finite samples, or the
+        updated mean or std was not finite and the previous one was kept ``[]``.
     """
 
     sample_costs: jax.Array
     elite_cost: jax.Array
     mean_std: jax.Array
+    num_excluded: jax.Array
+    fallback: jax.Array
+
+    @property
+    def guard(self) -> jax.Array:
+        """A NaN guard fired (``fallback``)."""
+        return jnp.asarray(self.fallback, bool)
+
+
+class _Round(NamedTuple):
+    """The carry of CEM's rounds within one control step (the last round's outcome)."""
+
+    U: jax.Array
+    std: jax.Array
+    costs: jax.Array
+    elite_cost: jax.Array
     num_excluded: jax.Array
     fallback: jax.Array
 
@@ -108,12 +126,12 @@ def cem(
     def init(U0: Any = None) -> CEMState:
         std = jnp.broadcast_to(max_std, (task.horizon, task.nu))
         if U0 is None:
-            return CEMState(jnp.zeros((task.horizon, task.nu), jnp.float32), std)
+            return CEMState(U=jnp.zeros((task.horizon, task.nu), jnp.float32), std=std)
         task.check_plan(U0, "U0")
-        return CEMState(task.clip_controls(jnp.asarray(U0)), std)
+        return CEMState(U=task.clip_controls(jnp.asarray(U0)), std=std)
 
-    def round_(x, carry, key):
-        U, std, _, _, _, bad = carry
+    def round_(x: jax.Array, carry: _Round, key: jax.Array) -> _Round:
+        U, std = carry.U, carry.std
         z = jax.random.normal(key, (num_samples, *U.shape), U.dtype)
         V = task.clip_controls(U + std * z).at[0].set(U)
         S = rollout_batch(task, x, V).inference_cost
@@ -128,30 +146,41 @@ def cem(
         U_new = jnp.where(ok, U_new, U)
         std_new = jnp.where(ok, std_new, std)
         excluded = jnp.sum(~finite).astype(jnp.int32)
-        return (U_new, std_new, S, jnp.mean(-neg), excluded, bad | ~ok)
+        return _Round(
+            U=U_new,
+            std=std_new,
+            costs=S,
+            elite_cost=jnp.mean(-neg),
+            num_excluded=excluded,
+            fallback=carry.fallback | ~ok,
+        )
 
     def step(state: CEMState, x: jax.Array, key: jax.Array):
         task.check_state(x)
         task.check_plan(state.U, "state.U")
         U = state.U.astype(x.dtype)
         std = state.std.astype(x.dtype)
-        z = jnp.zeros((), x.dtype)
-        carry = (
-            U,
-            std,
-            jnp.zeros((num_samples,), x.dtype),
-            z,
-            jnp.zeros((), jnp.int32),
-            jnp.zeros((), bool),
+        carry = _Round(
+            U=U,
+            std=std,
+            costs=jnp.zeros((num_samples,), x.dtype),
+            elite_cost=jnp.zeros((), x.dtype),
+            num_excluded=jnp.zeros((), jnp.int32),
+            fallback=jnp.zeros((), bool),
         )
         keys = jax.random.split(key, iterations)
-        carry, _ = jax.lax.scan(lambda c, k: (round_(x, c, k), None), carry, keys)
-        U_new, std_new, S, elite_cost, excluded, bad = carry
-        finite = jnp.all(jnp.isfinite(U_new)) & jnp.all(jnp.isfinite(std_new))
-        bad = bad | ~finite
-        U_new, std_new = jnp.where(finite, U_new, U), jnp.where(finite, std_new, std)
-        info = CEMInfo(S, elite_cost, jnp.mean(std_new), excluded, bad)
+        last, _ = jax.lax.scan(lambda c, k: (round_(x, c, k), None), carry, keys)
+        finite = jnp.all(jnp.isfinite(last.U)) & jnp.all(jnp.isfinite(last.std))
+        U_new = jnp.where(finite, last.U, U)
+        std_new = jnp.where(finite, last.std, std)
+        info = CEMInfo(
+            sample_costs=last.costs,
+            elite_cost=last.elite_cost,
+            mean_std=jnp.mean(std_new),
+            num_excluded=last.num_excluded,
+            fallback=last.fallback | ~finite,
+        )
         std_next = jnp.concatenate([std_new[1:], max_std.astype(x.dtype)[None]], axis=0)
-        return U_new[0], CEMState(shift_plan(U_new), std_next), info
+        return U_new[0], CEMState(U=shift_plan(U_new), std=std_next), info
 
     return Controller(init, step)

@@ -18,6 +18,11 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+# The argument checks live in the leaf module into_jax.checks; they stay importable
+# from here, where they used to live.
+from into_jax.checks import check_choice as check_choice
+from into_jax.checks import check_int as check_int
+from into_jax.checks import check_positive as check_positive
 from into_jax.task import Task
 
 
@@ -33,6 +38,13 @@ class Controller(NamedTuple):
     ``explain(state, x, key)``, where a controller has one (the sampling
     controllers), computes the same step and returns everything on the way
     (:class:`into_jax.into.StepSamples`): ``step`` is a view of it.
+
+    ``info`` is the step's diagnostics, a NamedTuple of the controller's module
+    (``ILQGInfo``, ``SamplerInfo``, ``PSInfo``, ``CEMInfo``, ``GradShootInfo``).
+    Each has a boolean ``guard`` ``[]``: one of the controller's NaN guards fired
+    this step (a fallback plan was returned, or a non-finite derivative, cost or
+    plan was replaced). :func:`into_jax.mpc.run_episode` counts those steps in
+    ``EpisodeResult.guard_steps``; a controller of one's own needs the same field.
     """
 
     init: Callable[..., Any]
@@ -50,47 +62,8 @@ def make_init(task: Task) -> Callable[..., PlanState]:
 
     def init(U0: Any = None) -> PlanState:
         if U0 is None:
-            return PlanState(jnp.zeros((task.horizon, task.nu), jnp.float32))
+            return PlanState(U=jnp.zeros((task.horizon, task.nu), jnp.float32))
         task.check_plan(U0, "U0")
-        return PlanState(task.clip_controls(jnp.asarray(U0)))
+        return PlanState(U=task.clip_controls(jnp.asarray(U0)))
 
     return init
-
-
-def _traced(value: Any) -> bool:
-    return isinstance(value, jax.core.Tracer)
-
-
-def check_positive(name: str, value: Any) -> float:
-    """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is."""
-    if _traced(value):
-        return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{name}: expected a positive number, got {value!r}") from err
-    if not v > 0 or v != v or v == float("inf"):
-        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-    return v
-
-
-def check_int(name: str, value: Any, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        try:
-            import numpy as np
-
-            if isinstance(value, np.integer):
-                value = int(value)
-            else:
-                raise TypeError
-        except TypeError:
-            raise TypeError(f"{name}: expected an integer >= {minimum}, got {value!r}") from None
-    if value < minimum:
-        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value}")
-    return value
-
-
-def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise ValueError(f"{name}: must be one of {choices}, got {value!r}")
-    return value

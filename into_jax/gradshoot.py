@@ -38,7 +38,8 @@ import mujoco
 import optax
 from mujoco import mjx
 
-from into_jax.controller import Controller, check_int, check_positive, shift_plan
+from into_jax.checks import check_int, check_positive
+from into_jax.controller import Controller, shift_plan
 from into_jax.rollout import rollout
 from into_jax.task import Task
 
@@ -62,6 +63,11 @@ class GradShootInfo(NamedTuple):
     costs: jax.Array
     grad_norm: jax.Array
     nonfinite: jax.Array
+
+    @property
+    def guard(self) -> jax.Array:
+        """A NaN guard fired (``nonfinite``)."""
+        return jnp.asarray(self.nonfinite, bool)
 
 
 def reverse_mode_task(task: Task, solver_iterations: int | None = 1) -> Task:
@@ -131,7 +137,7 @@ def gradshoot(
         else:
             task.check_plan(U0, "U0")
             U = task.clip_controls(jnp.asarray(U0))
-        return GradShootState(U, optimizer.init(U))
+        return GradShootState(U=U, opt_state=optimizer.init(U))
 
     def step(state: GradShootState, x: jax.Array, key: jax.Array):
         del key  # deterministic
@@ -156,9 +162,9 @@ def gradshoot(
         )
         finite = jnp.all(jnp.isfinite(U))
         U = jnp.where(finite, U, U0)
-        info = GradShootInfo(costs, norms[-1], bad | ~finite)
+        info = GradShootInfo(costs=costs, grad_norm=norms[-1], nonfinite=bad | ~finite)
         opt_state = jax.tree.map(lambda a: shift_plan(a) if _is_plan(a) else a, opt_state)
-        return U[0], GradShootState(shift_plan(U), opt_state), info
+        return U[0], GradShootState(U=shift_plan(U), opt_state=opt_state), info
 
     def _is_plan(a):
         return hasattr(a, "shape") and tuple(a.shape) == shape

@@ -21,19 +21,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from into_jax import derivatives, lqr
-from into_jax.controller import (
-    Controller,
-    PlanState,
-    check_int,
-    check_positive,
-    make_init,
-    shift_plan,
-)
+from into_jax.checks import check_int, check_positive
+from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.rollout import Trajectory, rollout, rollout_feedback
 from into_jax.task import Task
 
@@ -121,14 +116,14 @@ def make_params(
     if not float(tol) >= 0:
         raise ValueError(f"tol: must be >= 0, got {tol!r}")
     return ILQGParams(
-        int(iterations),
-        float(mu_init),
-        float(mu_min),
-        float(mu_max),
-        float(mu_factor),
-        alphas,
-        float(tol),
-        float(z_min),
+        iterations=int(iterations),
+        mu_init=float(mu_init),
+        mu_min=float(mu_min),
+        mu_max=float(mu_max),
+        mu_factor=float(mu_factor),
+        alphas=alphas,
+        tol=float(tol),
+        z_min=float(z_min),
     )
 
 
@@ -146,6 +141,37 @@ def _decrease(mu, dmu, p: ILQGParams):
 
 def _safe_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
+
+
+class _SolveState(NamedTuple):
+    """The carry of :func:`solve`'s ``while_loop`` (one iLQG iteration per trip).
+
+    Attributes:
+      U, X: the current plan ``[T, nu]`` and its states ``[T+1, nx]``.
+      cost: smooth cost of ``(X, U)``. mu, dmu: the regularisation and its factor.
+      it: iterations run. done: stop (converged, or ``mu`` above ``mu_max``).
+      converged, accepted, nonfinite: as in :class:`ILQGResult` (``accepted`` and
+        ``nonfinite`` accumulate over the iterations).
+      bp: the last successful backward pass (``success``: any pass succeeded).
+      expected_reduction: the model's predicted reduction of the last accepted step.
+      traj: the trajectory of ``U``.
+      extra: trajectories of ``solve(..., extra=V)`` (``None`` without them).
+    """
+
+    U: jax.Array
+    X: jax.Array
+    cost: jax.Array
+    mu: jax.Array
+    dmu: jax.Array
+    it: jax.Array
+    done: jax.Array
+    converged: jax.Array
+    accepted: jax.Array
+    nonfinite: jax.Array
+    bp: lqr.BackwardPass
+    expected_reduction: jax.Array
+    traj: Trajectory
+    extra: Trajectory | None = None
 
 
 def solve(
@@ -198,7 +224,7 @@ def solve(
         expected=jnp.zeros(2, dtype),
         success=jnp.zeros((), bool),
     )
-    init = dict(
+    init = _SolveState(
         U=U,
         X=traj.X,
         cost=cost0,
@@ -218,21 +244,23 @@ def solve(
         extra = jnp.asarray(extra, dtype)
         if extra.ndim != 3 or extra.shape[1:] != (T, nu):
             raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
-        init["extra"] = jax.tree.map(
-            lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(lambda: _batch(extra))
+        init = init._replace(
+            extra=jax.tree.map(
+                lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(lambda: _batch(extra))
+            )
         )
         # Open-loop members of the forward-pass batch: zero gains, no step.
         zeros_K = jnp.zeros((extra.shape[0], T, nu, nx), dtype)
         zeros_k = jnp.zeros((extra.shape[0], T, nu), dtype)
 
-    def iteration(s):
-        lin = derivatives.linearize(task, s["X"], s["U"])
-        cd = derivatives.quadratize(task, s["X"], s["U"])
+    def iteration(s: _SolveState) -> _SolveState:
+        lin = derivatives.linearize(task, s.X, s.U)
+        cd = derivatives.quadratize(task, s.X, s.U)
         bad_derivs = lin.nonfinite | cd.nonfinite
         mu, dmu = jax.lax.cond(
-            bad_derivs, lambda: _increase(s["mu"], s["dmu"], params), lambda: (s["mu"], s["dmu"])
+            bad_derivs, lambda: _increase(s.mu, s.dmu, params), lambda: (s.mu, s.dmu)
         )
-        du_lower, du_upper = lower - s["U"], upper - s["U"]
+        du_lower, du_upper = lower - s.U, upper - s.U
 
         # Backward pass, retried with a larger mu until every Quu is PD.
         def bp_cond(c):
@@ -253,24 +281,26 @@ def solve(
         # in the same batch: one sequential pass over the horizon instead of two).
         if extra is None:
             trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
-                task, x0, s["U"], s["X"], bp.K, bp.k, alphas
+                task, x0, s.U, s.X, bp.K, bp.k, alphas
             )
         else:
             M = extra.shape[0]
             both = jax.vmap(rollout_feedback, in_axes=(None, None, 0, 0, 0, 0, 0))(
                 task,
                 x0,
-                jnp.concatenate([jnp.broadcast_to(s["U"], (n_alpha, T, nu)), extra]),
-                jnp.broadcast_to(s["X"], (n_alpha + M, T + 1, nx)),
+                jnp.concatenate([jnp.broadcast_to(s.U, (n_alpha, T, nu)), extra]),
+                jnp.broadcast_to(s.X, (n_alpha + M, T + 1, nx)),
                 jnp.concatenate([jnp.broadcast_to(bp.K, (n_alpha, T, nu, nx)), zeros_K]),
                 jnp.concatenate([jnp.broadcast_to(bp.k, (n_alpha, T, nu)), zeros_k]),
                 jnp.concatenate([alphas, jnp.zeros((M,), dtype)]),
             )
             trajs = jax.tree.map(lambda a: a[:n_alpha], both)
             extra_trajs = jax.tree.map(lambda a: a[n_alpha:], both)
+            chex.assert_shape(extra_trajs.U, extra.shape)
+        chex.assert_shape(trajs.X, (n_alpha, T + 1, nx))
         costs = _safe_cost(trajs.smooth_cost)
         expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
-        actual = s["cost"] - costs
+        actual = s.cost - costs
         finite_traj = jnp.all(jnp.isfinite(trajs.X), axis=(1, 2)) & jnp.all(
             jnp.isfinite(trajs.U), axis=(1, 2)
         )
@@ -280,63 +310,61 @@ def solve(
         accepted = jnp.any(ok)
 
         improvement = jnp.where(accepted, actual[best], 0.0)
-        converged = accepted & (improvement <= params.tol * jnp.abs(s["cost"]))
+        converged = accepted & (improvement <= params.tol * jnp.abs(s.cost))
         # Nothing left to gain: the model predicts (almost) no reduction.
-        flat = bp.success & (jnp.max(jnp.abs(expected)) <= params.tol * jnp.abs(s["cost"]))
+        flat = bp.success & (jnp.max(jnp.abs(expected)) <= params.tol * jnp.abs(s.cost))
         converged = converged | (flat & ~accepted)
 
         mu_acc, dmu_acc = _decrease(mu, dmu, params)
         mu_rej, dmu_rej = _increase(mu, dmu, params)
-        new = dict(
-            U=jnp.where(accepted, trajs.U[best], s["U"]),
-            X=jnp.where(accepted, trajs.X[best], s["X"]),
-            cost=jnp.where(accepted, costs[best], s["cost"]),
+        bp_kept = jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s.bp)
+        return _SolveState(
+            U=jnp.where(accepted, trajs.U[best], s.U),
+            X=jnp.where(accepted, trajs.X[best], s.X),
+            cost=jnp.where(accepted, costs[best], s.cost),
             mu=jnp.where(accepted, mu_acc, mu_rej),
             dmu=jnp.where(accepted, dmu_acc, dmu_rej),
-            it=s["it"] + 1,
-            converged=converged,
+            it=s.it + 1,
             done=converged | (~accepted & (mu_rej > params.mu_max)),
-            accepted=s["accepted"] | accepted,
-            nonfinite=s["nonfinite"] | bad_derivs | ~jnp.all(finite_traj),
-            bp=jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s["bp"]),
-            expected_reduction=jnp.where(accepted, expected[best], s["expected_reduction"]),
-            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a[best], b), trajs, s["traj"]),
+            converged=converged,
+            accepted=s.accepted | accepted,
+            nonfinite=s.nonfinite | bad_derivs | ~jnp.all(finite_traj),
+            # Keep the last good pass for the sampler but record this pass's outcome.
+            bp=bp_kept._replace(success=bp.success | s.bp.success),
+            expected_reduction=jnp.where(accepted, expected[best], s.expected_reduction),
+            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a[best], b), trajs, s.traj),
+            extra=None if extra is None else extra_trajs,
         )
-        if extra is not None:
-            new["extra"] = extra_trajs
-        # Keep the last good pass for the sampler but record this pass's outcome.
-        new["bp"] = new["bp"]._replace(success=bp.success | s["bp"].success)
-        return new
 
-    def cond(s):
-        return (s["it"] < params.iterations) & ~s["done"]
+    def cond(s: _SolveState) -> jax.Array:
+        return (s.it < params.iterations) & ~s.done
 
     s = jax.lax.while_loop(cond, iteration, init)
-    bp = s["bp"]
+    bp = s.bp
     return ILQGResult(
-        U=s["U"],
-        X=s["X"],
+        U=s.U,
+        X=s.X,
         K=bp.K,
         k=bp.k,
         Quu=bp.Quu,
         Qux=bp.Qux,
         Qxx=bp.Qxx,
-        cost=s["cost"],
-        expected_reduction=s["expected_reduction"],
-        iterations=s["it"],
-        mu=s["mu"],
-        converged=s["converged"],
-        accepted=s["accepted"],
+        cost=s.cost,
+        expected_reduction=s.expected_reduction,
+        iterations=s.it,
+        mu=s.mu,
+        converged=s.converged,
+        accepted=s.accepted,
         backward_pass_ok=bp.success,
-        nonfinite=s["nonfinite"],
-        trajectory=s["traj"],
+        nonfinite=s.nonfinite,
+        trajectory=s.traj,
         nominal=traj,
-        extra=s.get("extra"),
+        extra=s.extra,
     )
 
 
 class ILQGInfo(NamedTuple):
-    """Per-step diagnostics of the iLQG controller."""
+    """Per-step diagnostics of the iLQG controller (the fields of :class:`ILQGResult`)."""
 
     cost: jax.Array
     iterations: jax.Array
@@ -346,10 +374,21 @@ class ILQGInfo(NamedTuple):
     backward_pass_ok: jax.Array
     nonfinite: jax.Array
 
+    @property
+    def guard(self) -> jax.Array:
+        """A NaN guard fired: a non-finite derivative or cost was met (``nonfinite``)."""
+        return jnp.asarray(self.nonfinite, bool)
+
     @classmethod
     def of(cls, r: ILQGResult) -> ILQGInfo:
         return cls(
-            r.cost, r.iterations, r.mu, r.converged, r.accepted, r.backward_pass_ok, r.nonfinite
+            cost=r.cost,
+            iterations=r.iterations,
+            mu=r.mu,
+            converged=r.converged,
+            accepted=r.accepted,
+            backward_pass_ok=r.backward_pass_ok,
+            nonfinite=r.nonfinite,
         )
 
 
@@ -366,6 +405,6 @@ def ilqg(task: Task, **hyperparameters) -> Controller:
         task.check_state(x)
         task.check_plan(state.U, "state.U")
         result = solve(task, x, state.U.astype(x.dtype), params)
-        return result.U[0], PlanState(shift_plan(result.U)), ILQGInfo.of(result)
+        return result.U[0], PlanState(U=shift_plan(result.U)), ILQGInfo.of(result)
 
     return Controller(make_init(task), step)

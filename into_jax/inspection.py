@@ -59,7 +59,7 @@ def inspect_step(
     if controller.explain is None:
         sampling = [m for m in methods.names() if m in ("into", "mppi", "naive", "into-adaptive")]
         raise ValueError(f"method: {method!r} samples nothing; use one of {', '.join(sampling)}")
-    state = controller.init() if U is None else PlanState(jnp.asarray(U))
+    state = controller.init() if U is None else PlanState(U=jnp.asarray(U))
     return controller.explain(state, x, key)
 
 
@@ -100,5 +100,8 @@ def reweight(
     )
     w, _ = sampler.normalize(logw)
     return Reweighted(
-        logw, w, sampler.effective_sample_size(w), jnp.einsum("k,ktu->tu", w, samples.V)
+        log_weights=logw,
+        weights=w,
+        ess=sampler.effective_sample_size(w),
+        U=jnp.einsum("k,ktu->tu", w, samples.V),
     )

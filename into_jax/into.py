@@ -30,20 +30,23 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 
-from into_jax import adaptive, sampler, small_linalg, temperature
 from into_jax import ilqg as ilqg_lib
-from into_jax.controller import (
-    Controller,
-    PlanState,
+from into_jax import sampler, small_linalg
+from into_jax.checks import (
+    check_beta_max_factor,
     check_choice,
+    check_ess_target,
     check_int,
     check_positive,
-    make_init,
-    shift_plan,
+    check_unit,
+    is_traced,
 )
+from into_jax.controller import Controller, PlanState, make_init, shift_plan
+from into_jax.mixing import agreement_mixing
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 
@@ -64,6 +67,8 @@ class SamplerInfo(NamedTuple):
       diagnostics: :class:`~into_jax.sampler.WeightDiagnostics`: whether the weights
         were greedy (the cheapest sample won) and the spread of ``S/lambda`` against
         the spread of the KL terms.
+
+    ``guard`` (a property): a NaN guard fired, ``fallback`` or iLQG's ``nonfinite``.
     """
 
     weights: jax.Array
@@ -77,6 +82,13 @@ class SamplerInfo(NamedTuple):
     k: jax.Array
     beta_factor: jax.Array
     diagnostics: sampler.WeightDiagnostics
+
+    @property
+    def guard(self) -> jax.Array:
+        """A NaN guard fired: ``fallback``, or iLQG met a non-finite derivative or cost."""
+        if self.ilqg is None:
+            return jnp.asarray(self.fallback, bool)
+        return jnp.asarray(self.fallback, bool) | self.ilqg.guard
 
 
 class StepSamples(NamedTuple):
@@ -195,28 +207,28 @@ def sampler_controller(
     if ess_target is None:
         lambda_ = check_positive("lambda_", lambda_)
     else:
-        ess_target = temperature.check_ess_target(ess_target)
+        ess_target = check_ess_target(ess_target)
     beta = check_positive("beta", beta)
-    k = adaptive.check_unit("k", k)
+    k = check_unit("k", k)
     # sample_around and candidates may be traced booleans (True: around u_iLQG; with
     # the candidates), so that a sweep over them is one program.
-    around_traced = sampler.is_traced(sample_around)
+    around_traced = is_traced(sample_around)
     if not around_traced:
         check_choice("sample_around", sample_around, ("previous", "ilqg"))
     check_choice("covariance", covariance, ("quu", "schur"))
     check_choice("mixing", mixing, ("fixed", "agreement"))
-    candidates_traced = sampler.is_traced(candidates)
+    candidates_traced = is_traced(candidates)
     if not candidates_traced and not isinstance(candidates, bool):
         raise TypeError(f"candidates: expected a bool, got {candidates!r}")
     if mixing == "agreement":
-        k_min = adaptive.check_unit("k_min", k_min)
+        k_min = check_unit("k_min", k_min)
         if k_min > k:
             raise ValueError(f"k_min: must be <= k (k_max) = {k}, got {k_min}")
-        beta_max_factor = adaptive.check_beta_max_factor(beta_max_factor)
+        beta_max_factor = check_beta_max_factor(beta_max_factor)
         if not isinstance(adapt_beta, bool):
             raise TypeError(f"adapt_beta: expected a bool, got {adapt_beta!r}")
     # A traced k may be anything in [0, 1]: keep the iLQG term in the program.
-    k_on = sampler.is_traced(k) or k > 0
+    k_on = is_traced(k) or k > 0
     around_ilqg = around_traced or sample_around == "ilqg"
     if (k_on or around_ilqg or mixing == "agreement") and not use_ilqg:
         raise ValueError("k > 0, sample_around='ilqg' or mixing='agreement' needs iLQG")
@@ -286,11 +298,15 @@ def sampler_controller(
                     )
         else:
             trajs = rollout_batch(task, x, V)
+        # Sample i's trajectory is trajs[i], whichever way (merged, candidates) it came.
+        chex.assert_shape(V, (num_samples, task.horizon, task.nu))
+        chex.assert_shape(trajs.U, V.shape)
+        chex.assert_shape(trajs.X, (num_samples, task.horizon + 1, task.nx))
         S = trajs.inference_cost
         beta_eff = beta * one
         if adaptive_mixing:
             S_c = result.trajectory.inference_cost  # S(u_iLQG), from iLQG's own rollout
-            mix = adaptive.agreement_mixing(
+            mix = agreement_mixing(
                 S,
                 S_c,
                 k_max=k,
@@ -316,6 +332,7 @@ def sampler_controller(
         )
         plan = jnp.where(out.valid, out.U, backup)
         plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
+        chex.assert_shape(plan, U_prev.shape)
         info = SamplerInfo(
             weights=out.weights,
             ess=out.ess,
@@ -355,7 +372,7 @@ def sampler_controller(
 
     def step(state: PlanState, x: jax.Array, key: jax.Array):
         s = explain(state, x, key)
-        return s.u, PlanState(s.next_U), s.info
+        return s.u, PlanState(U=s.next_U), s.info
 
     return Controller(make_init(task), step, explain)
 

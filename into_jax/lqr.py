@@ -194,4 +194,13 @@ def backward_pass(
     (_, _, ok), (k, K, Quu, Qux, Qxx, free, expected) = jax.lax.scan(
         step, (Vx_T, Vxx_T, jnp.ones((), bool)), inputs, reverse=True
     )
-    return BackwardPass(k, K, Quu, Qux, Qxx, free, jnp.sum(expected, axis=0), ok)
+    return BackwardPass(
+        k=k,
+        K=K,
+        Quu=Quu,
+        Qux=Qux,
+        Qxx=Qxx,
+        free=free,
+        expected=jnp.sum(expected, axis=0),
+        success=ok,
+    )

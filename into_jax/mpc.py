@@ -46,7 +46,7 @@ def step_diagnostics(info: Any, dtype: Any) -> StepDiagnostics:
     d = getattr(info, "diagnostics", None)
     nan = jnp.full((), jnp.nan, dtype)
     if d is None:
-        return StepDiagnostics(jnp.zeros((), bool), nan, nan, nan)
+        return StepDiagnostics(greedy=jnp.zeros((), bool), ess=nan, cost_range=nan, prior_range=nan)
     return StepDiagnostics(
         greedy=jnp.asarray(d.greedy, bool),
         ess=jnp.asarray(info.ess, dtype),
@@ -86,15 +86,52 @@ class EpisodeResult(NamedTuple):
 
 
 def guard_fired(info: Any) -> jax.Array:
-    """Whether any NaN guard reported in a controller's ``info`` fired this step."""
-    flags = [jnp.zeros((), bool)]
-    for name in ("fallback", "nonfinite"):
-        if hasattr(info, name):
-            flags.append(jnp.asarray(getattr(info, name)))
-    sub = getattr(info, "ilqg", None)
-    if sub is not None:
-        flags.append(jnp.asarray(sub.nonfinite))
-    return jnp.any(jnp.stack(flags))
+    """Whether a NaN guard of the controller fired this step: ``info.guard`` ``[]``.
+
+    Every controller's ``info`` has the boolean ``guard``
+    (:class:`~into_jax.controller.Controller`): ``ILQGInfo`` and ``GradShootInfo``
+    its ``nonfinite``; ``PSInfo`` and ``CEMInfo`` its ``fallback``; ``SamplerInfo``
+    its ``fallback`` or iLQG's ``nonfinite``.
+
+    Raises:
+      TypeError: ``info`` has no ``guard``.
+    """
+    try:
+        guard = info.guard
+    except AttributeError:
+        raise TypeError(
+            f"info: a controller's info must have a boolean `guard` (see "
+            f"into_jax.controller.Controller), got {type(info).__name__}"
+        ) from None
+    return jnp.asarray(guard, bool)
+
+
+class _EpisodeCarry(NamedTuple):
+    """The carry of :func:`run_episode`'s ``while_loop`` (one control step per trip).
+
+    Attributes:
+      t: control steps run. x: the plant's state ``[nx]``. ctrl: the controller's
+      state. key: the PRNG key still to split. hold: consecutive steps of success.
+      done: success held for ``success_hold_steps`` (and no failure). failed:
+      ``task.failure`` fired. broken: the plant state became non-finite. total: cost
+      so far. guards: steps with a guard. X, U, costs, diag: the rows of
+      :class:`EpisodeResult` filled so far.
+    """
+
+    t: jax.Array
+    x: jax.Array
+    ctrl: Any
+    key: jax.Array
+    hold: jax.Array
+    done: jax.Array
+    failed: jax.Array
+    broken: jax.Array
+    total: jax.Array
+    guards: jax.Array
+    X: jax.Array
+    U: jax.Array
+    costs: jax.Array
+    diag: StepDiagnostics
 
 
 def make_mpc_step(task: Task, controller: Controller) -> Callable:
@@ -149,7 +186,7 @@ def run_episode(
         raise ValueError(f"num_steps: must be >= 1, got {N}")
     dtype = x0.dtype
     ctrl_state = controller.init(U0)
-    carry = dict(
+    carry = _EpisodeCarry(
         t=jnp.zeros((), jnp.int32),
         x=x0,
         ctrl=ctrl_state,
@@ -171,20 +208,20 @@ def run_episode(
         ),
     )
 
-    def cond(c):
-        return (c["t"] < N) & ~c["done"] & ~c["broken"]
+    def cond(c: _EpisodeCarry) -> jax.Array:
+        return (c.t < N) & ~c.done & ~c.broken
 
-    def body(c):
-        key, sub = jax.random.split(c["key"])
-        u, ctrl, info = controller.step(c["ctrl"], c["x"], sub)
-        x_next, features = task.step_with_data(c["x"], u)
-        failed = c["failed"] | task.failure(x_next, features)
+    def body(c: _EpisodeCarry) -> _EpisodeCarry:
+        key, sub = jax.random.split(c.key)
+        u, ctrl, info = controller.step(c.ctrl, c.x, sub)
+        x_next, features = task.step_with_data(c.x, u)
+        failed = c.failed | task.failure(x_next, features)
         broken = ~jnp.all(jnp.isfinite(x_next))
-        x_next = jnp.where(broken, c["x"], x_next)
-        cost = task.running_cost(c["x"], u).astype(dtype)
-        hold = jnp.where(task.success(x_next), c["hold"] + 1, 0)
-        t = c["t"]
-        return dict(
+        x_next = jnp.where(broken, c.x, x_next)
+        cost = task.running_cost(c.x, u).astype(dtype)
+        hold = jnp.where(task.success(x_next), c.hold + 1, 0)
+        t = c.t
+        return _EpisodeCarry(
             t=t + 1,
             x=x_next,
             ctrl=ctrl,
@@ -193,31 +230,31 @@ def run_episode(
             failed=failed,
             done=(hold >= task.success_hold_steps) & ~failed,
             broken=broken,
-            total=c["total"] + cost,
-            guards=c["guards"] + (guard_fired(info) | broken).astype(jnp.int32),
-            X=c["X"].at[t + 1].set(x_next),
-            U=c["U"].at[t].set(u),
-            costs=c["costs"].at[t].set(cost),
+            total=c.total + cost,
+            guards=c.guards + (guard_fired(info) | broken).astype(jnp.int32),
+            X=c.X.at[t + 1].set(x_next),
+            U=c.U.at[t].set(u),
+            costs=c.costs.at[t].set(cost),
             diag=jax.tree.map(
-                lambda rows, row: rows.at[t].set(row), c["diag"], step_diagnostics(info, dtype)
+                lambda rows, row: rows.at[t].set(row), c.diag, step_diagnostics(info, dtype)
             ),
         )
 
     c = jax.lax.while_loop(cond, body, carry)
     # Rows after completion hold the final state, so plots need no masking.
     idx = jnp.arange(N + 1)
-    X = jnp.where((idx <= c["t"])[:, None], c["X"], c["x"])
+    X = jnp.where((idx <= c.t)[:, None], c.X, c.x)
     return EpisodeResult(
         X=X,
-        U=c["U"],
-        costs=c["costs"],
-        total_cost=c["total"],
-        success=c["done"],
-        failed=c["failed"],
-        steps=c["t"],
-        guard_steps=c["guards"],
-        plant_nonfinite=c["broken"],
-        diagnostics=c["diag"],
+        U=c.U,
+        costs=c.costs,
+        total_cost=c.total,
+        success=c.done,
+        failed=c.failed,
+        steps=c.t,
+        guard_steps=c.guards,
+        plant_nonfinite=c.broken,
+        diagnostics=c.diag,
     )
 
 

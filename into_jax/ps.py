@@ -23,7 +23,8 @@ import jax
 import jax.numpy as jnp
 
 from into_jax import sampler
-from into_jax.controller import Controller, PlanState, check_int, make_init, shift_plan
+from into_jax.checks import check_int
+from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 
@@ -43,6 +44,11 @@ class PSInfo(NamedTuple):
     best_cost: jax.Array
     num_excluded: jax.Array
     fallback: jax.Array
+
+    @property
+    def guard(self) -> jax.Array:
+        """A NaN guard fired (``fallback``)."""
+        return jnp.asarray(self.fallback, bool)
 
 
 def ps(task: Task, *, num_samples: int, noise_sigma: Any = 0.25) -> Controller:
@@ -69,7 +75,13 @@ def ps(task: Task, *, num_samples: int, noise_sigma: Any = 0.25) -> Controller:
         j = jnp.argmin(S_ok)
         fallback = ~jnp.any(finite) | ~jnp.all(jnp.isfinite(V[j]))
         U_new = jnp.where(fallback, U, V[j])
-        info = PSInfo(S, j, S_ok[j], jnp.sum(~finite).astype(jnp.int32), fallback)
-        return U_new[0], PlanState(shift_plan(U_new)), info
+        info = PSInfo(
+            sample_costs=S,
+            best_index=j,
+            best_cost=S_ok[j],
+            num_excluded=jnp.sum(~finite).astype(jnp.int32),
+            fallback=fallback,
+        )
+        return U_new[0], PlanState(U=shift_plan(U_new)), info
 
     return Controller(make_init(task), step)

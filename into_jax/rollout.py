@@ -61,7 +61,14 @@ def simulate(
 
     x_T, (Xs, U, (running, contact), feats) = jax.lax.scan(body, x0, jnp.arange(horizon))
     X = jnp.concatenate([x0[None], Xs], axis=0)
-    return Trajectory(X, U, running, task.terminal_cost(x_T), contact, feats)
+    return Trajectory(
+        X=X,
+        U=U,
+        running_costs=running,
+        terminal_cost=task.terminal_cost(x_T),
+        contact_costs=contact,
+        features=feats,
+    )
 
 
 def rollout(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:

@@ -22,12 +22,16 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from into_jax import temperature
+from into_jax.checks import is_traced  # also re-exported from here
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
+from into_jax.weights import effective_sample_size, normalize  # also re-exported from here
 
 
 class Noise(NamedTuple):
@@ -36,15 +40,6 @@ class Noise(NamedTuple):
     sigma: jax.Array
     chol: jax.Array
     precision: jax.Array
-
-
-def is_traced(value: Any) -> bool:
-    """Whether ``value`` is a JAX tracer (a hyperparameter passed as a traced input).
-
-    Traced hyperparameters cannot be range-checked in Python; their checks run where
-    the value is concrete (the same settings built outside ``jit``).
-    """
-    return isinstance(value, jax.core.Tracer)
 
 
 def make_noise(noise_sigma: Any, nu: int) -> Noise:
@@ -63,7 +58,7 @@ def make_noise(noise_sigma: Any, nu: int) -> Noise:
                 f"noise_sigma: a traced noise_sigma must be a scalar variance, got shape {s.shape}"
             )
         eye = jnp.eye(nu, dtype=jnp.float32)
-        return Noise(s * eye, jnp.sqrt(s) * eye, eye / s)
+        return Noise(sigma=s * eye, chol=jnp.sqrt(s) * eye, precision=eye / s)
     try:
         s = np.asarray(noise_sigma, np.float64)
     except (TypeError, ValueError) as err:
@@ -83,9 +78,9 @@ def make_noise(noise_sigma: Any, nu: int) -> Noise:
             f"noise_sigma: must be positive definite, eigenvalues {np.linalg.eigvalsh(s)}"
         ) from None
     return Noise(
-        jnp.asarray(s, jnp.float32),
-        jnp.asarray(chol, jnp.float32),
-        jnp.asarray(np.linalg.inv(s), jnp.float32),
+        sigma=jnp.asarray(s, jnp.float32),
+        chol=jnp.asarray(chol, jnp.float32),
+        precision=jnp.asarray(np.linalg.inv(s), jnp.float32),
     )
 
 
@@ -148,27 +143,6 @@ def log_weights(
       :func:`prior_log_weights`.
     """
     return -S / lambda_ + prior_log_weights(V, U_m, noise_precision, k, u_c, precision_c)
-
-
-def normalize(log_w: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``softmax`` by log-sum-exp, with non-finite ``log w`` excluded.
-
-    Returns ``(w [K], valid)``; ``valid`` is false when no sample had a finite
-    weight (then ``w`` is uniform and the caller should not use it).
-    """
-    finite = jnp.isfinite(log_w)
-    log_w = jnp.where(finite, log_w, -jnp.inf)
-    valid = jnp.any(finite)
-    shifted = log_w - jnp.max(jnp.where(finite, log_w, -jnp.inf))
-    w = jnp.where(finite, jnp.exp(jnp.where(finite, shifted, 0.0)), 0.0)
-    w = w / jnp.sum(w)
-    uniform = jnp.full_like(w, 1.0 / w.shape[0])
-    return jnp.where(valid, w, uniform), valid
-
-
-def effective_sample_size(w: jax.Array) -> jax.Array:
-    """``ESS = 1 / sum_i w_i^2`` in ``[1, K]`` for normalised weights."""
-    return 1.0 / jnp.sum(w**2)
 
 
 def sample_controls(
@@ -261,15 +235,19 @@ def weigh(
     With ``ess_target`` set, ``lambda_`` is ignored and chosen per call by
     :func:`into_jax.temperature.solve_temperature` so that the ESS of these same
     weights is ``ess_target`` times the number of finite samples.
+
+    Shapes (checked with ``chex``: an ``AssertionError`` is a caller's bug): ``S: [K]``,
+    ``V: [K, T, nu]``, ``U_m: [T, nu]``.
     """
+    chex.assert_rank(V, 3)
+    chex.assert_shape(S, V.shape[:1])
+    chex.assert_shape(U_m, V.shape[1:])
     precision = noise.precision.astype(V.dtype)
     prior = prior_log_weights(V, U_m, precision, k, u_c, precision_c)
     if ess_target is None:
         lam = jnp.asarray(lambda_, S.dtype)
         logw = -S / lam + prior
     else:
-        from into_jax import temperature  # temperature imports this module
-
         lam = temperature.solve_temperature(S, ess_target, prior).lambda_
         logw = temperature.tempered_log_weights(S, lam, prior)
     w, valid = normalize(logw)

@@ -416,8 +416,9 @@ def geom_ids(mj_model: mujoco.MjModel, names: list[str]) -> np.ndarray:
 
 
 def _contact(data: mjx.Data):
-    impl = getattr(data, "_impl", None)
-    return impl.contact if impl is not None and hasattr(impl, "contact") else data.contact
+    # Tasks build their MJX data with impl="jax" (mujoco-mjx 3.17): the contacts are
+    # on its DataJAX ``_impl`` (``mjx.Data`` itself has no ``contact`` field).
+    return data._impl.contact
 
 
 def min_pair_distance(data: mjx.Data, geoms_a: np.ndarray, geoms_b: np.ndarray) -> jax.Array:

@@ -14,7 +14,7 @@ by bisection on ``log lambda`` in a fixed-trip ``lax.fori_loop`` (jittable,
 ``vmap``-able, no data-dependent trip count). ``K_finite`` counts the samples whose
 cost and ``b`` are finite; the others (NaN or infinite costs, e.g. a rollout that
 diverged) get zero weight and are counted in ``num_excluded``, as in
-:func:`into_jax.sampler.normalize`.
+:func:`into_jax.weights.normalize`.
 
 Monotonicity: for pure tempering (``b`` constant), with ``eta = 1/lambda`` and
 ``Z(eta) = sum_i exp(-eta S_i)``, ``log ESS = 2 log Z(eta) - log Z(2 eta)``, so::
@@ -44,7 +44,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from into_jax.sampler import effective_sample_size, normalize
+from into_jax.checks import check_ess_target  # also re-exported from here
+from into_jax.weights import effective_sample_size, normalize
 
 
 class TemperatureInfo(NamedTuple):
@@ -64,22 +65,6 @@ class TemperatureInfo(NamedTuple):
     target_ess: jax.Array
     num_excluded: jax.Array
     reached: jax.Array
-
-
-def check_ess_target(value) -> float:
-    """``ess_target`` must be a number in ``(0, 1]``; raises ``TypeError``/``ValueError``.
-
-    A traced value (a swept hyperparameter inside ``jit``) passes unchecked.
-    """
-    if isinstance(value, jax.core.Tracer):
-        return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"ess_target: expected a number in (0, 1], got {value!r}") from err
-    if not 0.0 < v <= 1.0:
-        raise ValueError(f"ess_target: must be in (0, 1] (a fraction of K), got {value!r}")
-    return v
 
 
 def tempered_log_weights(
@@ -156,4 +141,10 @@ def solve_temperature(
     at_lower_end = (ess >= target_ess) & (log_hi <= log_lo0 + 1e-3)
     reached = (n_finite > 0) & (on_target | at_lower_end)
     lam = jnp.where(n_finite > 0, lam, 1.0)
-    return TemperatureInfo(lam, ess, target_ess, (S.shape[0] - n_finite).astype(jnp.int32), reached)
+    return TemperatureInfo(
+        lambda_=lam,
+        ess=ess,
+        target_ess=target_ess,
+        num_excluded=(S.shape[0] - n_finite).astype(jnp.int32),
+        reached=reached,
+    )

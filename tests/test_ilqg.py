@@ -30,7 +30,7 @@ def _lq_task():
 
 
 def riccati_lqr(A, B, x0):
-    """Finite-horizon discrete LQR for sum x'Qx + u'Ru + x_T' Q_T x_T."""
+    """Finite-horizon discrete LQR for sum x'Qx + u'Ru + x_T' Q_T x_T: the plan ``U``."""
     P = Q_T
     gains = []
     for _ in range(T):
@@ -43,13 +43,12 @@ def riccati_lqr(A, B, x0):
         u = K @ x
         U.append(u)
         x = A @ x + B @ u
-    cost = None
-    return np.array(U), cost
+    return np.array(U)
 
 
 def test_one_iteration_reaches_lqr_optimum_x64():
     A, B = analytic_AB()
-    U_star, _ = riccati_lqr(A, B, X0)
+    U_star = riccati_lqr(A, B, X0)
     with jax.enable_x64(True):
         task = _lq_task()
         params = ilqg.make_params(iterations=1, mu_init=0.0, mu_min=0.0)

@@ -1,5 +1,6 @@
 """Importance weights of the combined sampler against closed forms (DESIGN.md)."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -72,6 +73,25 @@ def test_normalize_is_stable_and_excludes_nonfinite():
     assert not bool(valid) and bool(jnp.all(jnp.isfinite(w)))
     assert float(sampler.effective_sample_size(jnp.full(8, 1 / 8))) == pytest.approx(8.0)
     assert float(sampler.effective_sample_size(jnp.eye(8)[0])) == pytest.approx(1.0)
+
+
+def test_weigh_shapes():
+    """``weigh`` takes ``S [K]``, ``V [K, T, nu]``, ``U_m [T, nu]`` (chex-checked)."""
+    K, T, nu = 5, 3, 2
+    V = jax.random.normal(jax.random.PRNGKey(0), (K, T, nu))
+    S, U_m, noise = (
+        jnp.arange(K, dtype=jnp.float32),
+        jnp.zeros((T, nu)),
+        sampler.make_noise(0.5, nu),
+    )
+    out = sampler.weigh(S, V, U_m, noise, 1.0)
+    chex.assert_shape(out.U, (T, nu))
+    chex.assert_shape([out.weights, out.log_weights, out.costs], (K,))
+    chex.assert_type([out.U, out.weights], jnp.float32)
+    with pytest.raises(AssertionError):
+        sampler.weigh(S[:-1], V, U_m, noise, 1.0)  # one cost short
+    with pytest.raises(AssertionError):
+        sampler.weigh(S, V, U_m[:-1], noise, 1.0)  # the mean of another horizon
 
 
 @pytest.mark.parametrize("k", [0.0, 0.5, 1.0])

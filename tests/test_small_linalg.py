@@ -198,7 +198,16 @@ def ref_backward_pass(A, B, cost, mu, du_lower, du_upper):
     (_, _, ok), (k, K, Quu, Qux, Qxx, free, expected) = jax.lax.scan(
         step, (cost.lx[-1], cost.lxx[-1], jnp.ones((), bool)), inputs, reverse=True
     )
-    return lqr.BackwardPass(k, K, Quu, Qux, Qxx, free, jnp.sum(expected, axis=0), ok)
+    return lqr.BackwardPass(
+        k=k,
+        K=K,
+        Quu=Quu,
+        Qux=Qux,
+        Qxx=Qxx,
+        free=free,
+        expected=jnp.sum(expected, axis=0),
+        success=ok,
+    )
 
 
 # ---------------------------------------------------------------------------

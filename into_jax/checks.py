@@ -1,0 +1,93 @@
+"""Argument checks shared by the controller factories (a leaf: imports nothing of the package).
+
+Each check returns the value as the type it was checked as, and raises ``TypeError``
+(wrong kind of value) or ``ValueError`` (out of range) whose message starts with the
+argument's name and states the allowed range. A traced value (a hyperparameter
+passed into ``jit``/``vmap``) passes unchecked where the check says so: its range is
+checked where the same setting is built outside ``jit``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import numpy as np
+
+
+def is_traced(value: Any) -> bool:
+    """Whether ``value`` is a JAX tracer (a hyperparameter passed as a traced input).
+
+    Traced hyperparameters cannot be range-checked in Python; their checks run where
+    the value is concrete (the same settings built outside ``jit``).
+    """
+    return isinstance(value, jax.core.Tracer)
+
+
+def check_positive(name: str, value: Any) -> float:
+    """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is."""
+    if is_traced(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name}: expected a positive number, got {value!r}") from err
+    if not v > 0 or v != v or v == float("inf"):
+        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, minimum: int = 1) -> int:
+    """An integer ``>= minimum`` (a NumPy integer is accepted; ``bool`` is not)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, np.integer):
+            value = int(value)
+        else:
+            raise TypeError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value}")
+    return value
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    """One of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{name}: must be one of {choices}, got {value!r}")
+    return value
+
+
+def check_unit(name: str, value: Any) -> float:
+    """A number in ``[0, 1]``, as a float; a traced value (inside ``jit``) passes as is."""
+    if is_traced(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name}: expected a number in [0, 1], got {value!r}") from err
+    if not 0.0 <= v <= 1.0:
+        raise ValueError(f"{name}: must be in [0, 1], got {value!r}")
+    return v
+
+
+def check_ess_target(value: Any) -> float:
+    """``ess_target`` must be a number in ``(0, 1]``; raises ``TypeError``/``ValueError``.
+
+    A traced value (a swept hyperparameter inside ``jit``) passes unchecked.
+    """
+    if is_traced(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"ess_target: expected a number in (0, 1], got {value!r}") from err
+    if not 0.0 < v <= 1.0:
+        raise ValueError(f"ess_target: must be in (0, 1] (a fraction of K), got {value!r}")
+    return v
+
+
+def check_beta_max_factor(value: Any) -> float:
+    """``beta_max_factor``: a finite number ``>= 1``."""
+    v = check_positive("beta_max_factor", value)
+    if v < 1.0:
+        raise ValueError(f"beta_max_factor: must be >= 1, got {value!r}")
+    return v
