@@ -7,10 +7,11 @@ Subcommands::
                       (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]   (seeds split over N devices; default all)
+                      [--batch-variants] [--watchdog-minutes M]
     into-bench table  DIR [DIR ...] [--out FILE.md]
     into-bench plot   DIR [--out PLOTDIR]
     into-bench video  --task T --method M --seed S --out FILE.mp4 [--steps N]
-    into-bench ablate --task T --seeds N --out DIR
+    into-bench ablate --task T --seeds N --out DIR [--no-batch-variants]
 
 Output of ``run`` (and ``quick``, ``ablate``) in ``DIR``:
 
@@ -30,7 +31,10 @@ the budget), ``guard_steps``, ``plant_nonfinite``, ``failed`` (the task's failur
 criterion ended the episode; ``null`` where the library has none),
 ``episode_steps`` (the budget), ``planning_time_s``, ``batch_time_s``,
 ``compile_time_s``, ``median_step_time_s``, ``step_compile_time_s``, ``num_samples``,
-``num_devices`` (devices the seeds were split over)
+``num_devices`` (devices the seeds were split over), ``compile_reused`` (the program
+was compiled earlier in this process), ``batched_variants`` (how many pairs shared the
+episode program: 1 unless ``--batch-variants``), ``traced_hyperparameters`` (the
+hyperparameters that were traced inputs of that program, ``[]`` for 1)
 and, for the first seed of each pair only, ``cost_curve`` (the running cost of each
 executed step, ``steps`` values).
 
@@ -44,6 +48,33 @@ the batch: the batch's time per loop iteration times the episode's own step coun
 ``median_step_time_s`` is the median wall time of one jitted, unbatched MPC step
 (:func:`into_jax.mpc.make_mpc_step`) over ``--step-timing-calls`` calls (default 20)
 after a warm-up call, following seed 0's closed loop (0 disables it: ``null``).
+
+Variants in one program (``--batch-variants``; on by default for ``ablate``, where
+``--no-batch-variants`` turns it off; off for ``run`` and ``quick``). Pairs of one
+sampler-based method (``into``, ``mppi``, ``naive``) that agree on everything static
+(task and its config, episode steps, seeds, ``num_samples``, iLQG's settings) and
+differ only in hyperparameters that can be traced inputs (``lambda_``, ``beta``,
+``k``, a scalar ``noise_sigma``, ``sample_around``, ``covariance``, ``candidates``,
+``ess_target``) run as ONE compiled program, ``jit(vmap over variants of vmap over
+seeds)``, e.g. all of ``ablate``'s variants of a task. Each pair keeps its part file,
+its records (same per-episode values as a separate run up to float rounding: traced
+settings take a few other code paths, e.g. a traced ``sample_around`` rolls the
+samples out apart from iLQG's line search) and its fingerprint; ``--resume`` runs only
+the missing pairs of a group. Timing is then the group's, not separable per
+variant: ``compile_time_s`` is the shared program's (on every record of the group),
+``batch_time_s`` the group's wall time, and ``planning_time_s = batch_time_s * steps /
+max(steps)`` with the maximum over all the group's episodes. ``median_step_time_s``
+times one step program of the group (the same traced inputs, compiled once) with each
+variant's values: it can exceed a separate run's step (e.g. by the unmerged rollouts).
+For per-variant timings run without ``--batch-variants``.
+
+Watchdog (``--watchdog-minutes M``, default 60; 0 turns it off). A thread notices when
+no pair (or group) has started or finished for M minutes and then prints one line on
+stderr naming the pair (pointing to ``benchmarks/PERF.md`` section 9, the CPU hang)
+and writes the Python stacks of all threads to ``DIR/watchdog-<time>-<pid>-<hex>.txt``;
+the run goes on (while the stall lasts it reports every M minutes). The compile and
+episodes of one pair run inside XLA with no progress in between, and a full-length
+pair on a CPU can take about 40 minutes: keep M above the longest pair.
 
 Concurrency and interruption. ``run`` (``quick``, ``ablate``) locks ``DIR`` for the
 whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid)
@@ -77,6 +108,7 @@ subcommands, :func:`main`). The names other code imports from here are re-export
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -153,6 +185,7 @@ __all__ = [
     "make_out_dir",
     "method_pairs",
     "nonneg_int",
+    "nonneg_minutes",
     "pair_settings",
     "parse_list",
     "parse_method_spec",
@@ -202,6 +235,20 @@ def nonneg_int(text: str) -> int:
     return value
 
 
+def nonneg_minutes(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number of minutes >= 0, got {text!r}"
+        ) from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(
+            f"must be a finite number of minutes >= 0 (0: off), got {text!r}"
+        )
+    return value
+
+
 # --------------------------------------------------------------------------------------
 # Subcommands
 # --------------------------------------------------------------------------------------
@@ -233,6 +280,21 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         help="calls of a jitted MPC step to time (median); 0 skips it",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--batch-variants",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="run variants of a method that differ only in traced hyperparameters as one "
+        "compiled program (default: on for ablate, off for run and quick)",
+    )
+    p.add_argument(
+        "--watchdog-minutes",
+        type=nonneg_minutes,
+        default=runner.DEFAULT_WATCHDOG_MINUTES,
+        metavar="M",
+        help="report a pair with no progress for M minutes (stacks to DIR); 0: off "
+        f"(default {runner.DEFAULT_WATCHDOG_MINUTES:g})",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -266,6 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", required=True)
     p.add_argument("--out", required=True)
     _common_run_args(p, seeds_default=None)
+    p.set_defaults(batch_variants=True)  # all variants of the task in one program
 
     p = sub.add_parser(
         "table", help="markdown Table I of DIR (or of several DIRs together) beside the paper's"
@@ -334,6 +397,8 @@ def _prepare_run(
             label=label or args.label,
             cache_dir=cache_dir,
             progress=not args.no_progress,
+            batch_variants=args.batch_variants,
+            watchdog_minutes=args.watchdog_minutes,
         )
         return runner.execute(parser, opts, pairs, argv)
 

@@ -13,18 +13,40 @@ compiled episode programs (:data:`_PROGRAMS`) and jitted MPC steps for step timi
 (:data:`_STEPS`). Repeated runs in one process (tests, a ``--resume`` after a failure
 caught in-process) reuse them instead of re-tracing MJX, which costs far more than
 XLA's compile (and is not covered by the persistent compilation cache).
+
+Variants in one program (``RunOptions.batch_variants``, on for ``ablate``):
+:func:`group_pairs` puts pairs of one sampler-based method (:data:`TRACEABLE`) that
+agree on everything static (task and its config, episode steps, seeds, ``num_samples``,
+iLQG's settings, every hyperparameter that is not a traced input) into one group;
+:func:`run_group` runs a group as ONE compiled program, a ``vmap`` over the variants
+of the seeds' episodes, with the hyperparameters that differ within the group as
+traced inputs of :func:`into_jax.into.sampler_controller` (as
+:mod:`benchmarks.fidelity` does). Each pair still gets its own part file and records.
+
+:class:`Watchdog` (``RunOptions.watchdog_minutes``) is a thread that reports a pair
+with no progress (no pair started or finished) for that long, without stopping it.
 """
 
 from __future__ import annotations
 
+import faulthandler
+import functools
+import math
+import os
+import secrets
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from benchmarks import store
 from benchmarks.spec import Pair, dumps, fingerprint, pair_settings
+
+# Minutes without progress before the watchdog reports (a full-length CPU pair can
+# run ~40 minutes between two progress points: see ``--watchdog-minutes``).
+DEFAULT_WATCHDOG_MINUTES = 60.0
 
 
 class RunOptions(NamedTuple):
@@ -40,6 +62,8 @@ class RunOptions(NamedTuple):
     label: str | None  # None: default_label()
     cache_dir: str  # recorded in the manifest
     progress: bool = True
+    batch_variants: bool = False  # group_pairs: traced-hyperparameter variants in one program
+    watchdog_minutes: float = DEFAULT_WATCHDOG_MINUTES  # 0: no watchdog
 
 
 _BUILT: dict[str, tuple[Any, Any]] = {}
@@ -154,8 +178,44 @@ def run_pair(
         step, step_compile = _STEPS[skey]
         median_step = time_mpc_step(step, controller, x0s[0], keys[0], step_calls)
 
+    return episode_records(
+        pair,
+        task,
+        seeds,
+        settings,
+        result,
+        max_steps=max(int(np.asarray(result.steps).max()), 1),
+        batch_s=batch_s,
+        compile_s=compile_s,
+        reused=reused,
+        n_dev=n_dev,
+        median_step=median_step,
+        step_compile=step_compile,
+    )
+
+
+def episode_records(
+    pair: Pair,
+    task: Any,
+    seeds: Sequence[int],
+    settings: dict,
+    result: Any,
+    *,
+    max_steps: int,
+    batch_s: float,
+    compile_s: float,
+    reused: bool,
+    n_dev: int,
+    median_step: float | None,
+    step_compile: float | None,
+    traced: Sequence[str] = (),
+    batched_variants: int = 1,
+) -> list[dict]:
+    """One record per seed of ``pair`` from its ``EpisodeResult`` (host arrays,
+    leading axis the seeds); ``max_steps``: the loop iterations the batch ran."""
+    import numpy as np
+
     steps = np.asarray(result.steps)
-    max_steps = max(int(steps.max()), 1)
     hyper = settings["hyperparameters"]
     fp = fingerprint(settings)
     records = []
@@ -173,7 +233,7 @@ def run_pair(
             plant_nonfinite=bool(result.plant_nonfinite[i]),
             failed=bool(result.failed[i]) if hasattr(result, "failed") else None,
             **weight_diagnostics(result.diagnostics, i, n),
-            episode_steps=int(num_steps),
+            episode_steps=int(task.episode_steps),
             horizon=int(task.horizon),
             dt=float(task.dt),
             num_samples=hyper.get("num_samples"),
@@ -183,6 +243,8 @@ def run_pair(
             num_seeds_in_batch=len(seeds),
             compile_time_s=compile_s,
             compile_reused=reused,
+            batched_variants=batched_variants,
+            traced_hyperparameters=list(traced),
             num_devices=n_dev,
             median_step_time_s=median_step,
             step_compile_time_s=step_compile,
@@ -191,6 +253,199 @@ def run_pair(
         if i == 0:
             rec["cost_curve"] = [float(c) for c in np.asarray(result.costs[i][:n])]
         records.append(rec)
+    return records
+
+
+# --------------------------------------------------------------------------------------
+# Variants in one program
+# --------------------------------------------------------------------------------------
+# The hyperparameters each method's factory passes to into_jax.into.sampler_controller
+# as traced inputs (one compiled program serves every value). into-adaptive is not
+# here: its k_max is compared with k_min in Python.
+TRACEABLE: dict[str, frozenset[str]] = {
+    "into": frozenset(
+        ("lambda_", "beta", "k", "noise_sigma", "sample_around", "covariance", "candidates")
+        + ("ess_target",)
+    ),
+    "mppi": frozenset(("lambda_", "noise_sigma", "ess_target", "candidates")),
+    "naive": frozenset(("lambda_", "noise_sigma", "candidates")),
+}
+# String settings traced as a bool: True is the second choice.
+_BOOL_CHOICES = {"sample_around": ("previous", "ilqg"), "covariance": ("quu", "schur")}
+
+
+def traced_form(key: str, value: Any) -> bool | float | None:
+    """The value a traceable setting takes as a traced input (``"ilqg"`` -> True,
+    ``"schur"`` -> True, a number -> float), or ``None`` where this value cannot be
+    traced (``None``, a vector ``noise_sigma``, ...) and stays static."""
+    if key in _BOOL_CHOICES:
+        choices = _BOOL_CHOICES[key]
+        return value == choices[1] if value in choices else None
+    if key == "candidates":
+        return value if isinstance(value, bool) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if math.isfinite(value) else None
+
+
+def _static_key(pair: Pair, settings: dict) -> str | None:
+    """What pairs of one program must share (``None``: the pair runs alone)."""
+    traceable = TRACEABLE.get(pair.method)
+    if traceable is None:
+        return None
+    eff = settings["effective_hyperparameters"]
+    static = {
+        k: "<traced>" if k in traceable and traced_form(k, v) is not None else v
+        for k, v in eff.items()
+    }
+    # Not the seeds: a run's pairs share them, and programs are not keyed by seed values.
+    keep = ("task", "method", "task_config", "episode_steps", "horizon", "dt")
+    return dumps({**{k: settings[k] for k in keep}, "hyperparameters": static}, sort_keys=True)
+
+
+def varying_keys(pairs: Sequence[Pair], settings: dict[str, dict]) -> tuple[str, ...]:
+    """The effective hyperparameters whose values differ among ``pairs`` (sorted)."""
+    effs = [settings[p.key]["effective_hyperparameters"] for p in pairs]
+    return tuple(sorted(k for k in effs[0] if any(e.get(k) != effs[0][k] for e in effs[1:])))
+
+
+def group_pairs(pairs: Sequence[Pair], settings: dict[str, dict]) -> list[list[Pair]]:
+    """``pairs`` in groups that can share one program, in order of first appearance.
+
+    Pairs of one method of :data:`TRACEABLE` whose settings differ only in traceable
+    hyperparameters (:func:`traced_form` not ``None``) form a group; every other pair
+    (and a group whose pairs do not differ at all) is a group of one.
+    """
+    buckets: dict[str, list[Pair]] = {}
+    for pair in pairs:
+        key = _static_key(pair, settings[pair.key])
+        buckets.setdefault(key if key is not None else "\0" + pair.key, []).append(pair)
+    groups: list[list[Pair]] = []
+    for group in buckets.values():
+        if len(group) > 1 and varying_keys(group, settings):
+            groups.append(group)
+        else:
+            groups += [[p] for p in group]
+    return groups
+
+
+class BatchUnsupported(Exception):
+    """A group's program could not be built with traced settings (e.g. a check that
+    needs a concrete value); :func:`execute` then runs its pairs one by one."""
+
+
+def run_group(
+    pairs: Sequence[Pair],
+    seeds: Sequence[int],
+    settings: dict[str, dict],
+    step_calls: int,
+    device: Any = None,
+    devices: Sequence[Any] | None = None,
+    on_records: Callable[[Pair, list[dict]], None] | None = None,
+) -> list[dict]:
+    """Runs the variants ``pairs`` (a group of :func:`group_pairs`) x ``seeds`` as one
+    compiled program: ``vmap`` over the variants of the seeds' episodes (split over
+    ``devices`` as :func:`run_pair` does), the differing hyperparameters traced.
+
+    Each pair's records are those :func:`run_pair` writes, plus ``batched_variants``
+    and ``traced_hyperparameters``; ``compile_time_s``, ``batch_time_s`` and
+    ``planning_time_s`` are the group's (the loop runs until the slowest episode of
+    all variants). Step timing (``step_calls > 0``) compiles one MPC step with the
+    same traced inputs and times it per variant. ``on_records(pair, records)`` is
+    called as each pair's records are ready; returns all records.
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from into_jax import methods, mpc
+    from into_jax.sharding import run_episodes_sharded
+
+    first = pairs[0]
+    task, _ = build(first)
+    traced = varying_keys(pairs, settings)
+    effs = [settings[p.key]["effective_hyperparameters"] for p in pairs]
+    cols = {k: jnp.asarray([traced_form(k, e[k]) for e in effs]) for k in traced}
+    base = methods.hyperparameters(first.method, task, **first.overrides)
+    factory = methods.METHODS[first.method]
+
+    def controller_of(hp):
+        return factory(task, **{**base, **hp})
+
+    num_steps = task.episode_steps
+    x0s, keys = mpc.seed_inputs(task, list(seeds))
+    devices = list(devices) if devices else [device if device is not None else jax.devices()[0]]
+    n_dev = len(devices)
+    static = fingerprint({"static": _static_key(first, settings[first.key]), "traced": traced})
+    pkey = ("variants", static, len(pairs), len(seeds), str(device), n_dev)
+    reused = pkey in _PROGRAMS
+    if not reused:
+
+        def program(cols, x0s, keys):
+            return jax.vmap(
+                lambda hp: run_episodes_sharded(
+                    task, controller_of(hp), x0s, keys, num_steps, devices=devices
+                )
+            )(cols)
+
+        t0 = time.perf_counter()
+        try:
+            lowered = jax.jit(program).lower(cols, x0s, keys)
+        except (ValueError, TypeError) as err:  # a check that traced values cannot pass
+            raise BatchUnsupported(f"{first.key} and its variants: {err}") from err
+        compiled = lowered.compile()
+        _PROGRAMS[pkey] = (compiled, time.perf_counter() - t0)
+    compiled, compile_s = _PROGRAMS[pkey]
+    t0 = time.perf_counter()
+    result = jax.block_until_ready(compiled(cols, x0s, keys))
+    batch_s = time.perf_counter() - t0
+    result = jax.device_get(result)
+    max_steps = max(int(np.asarray(result.steps).max()), 1)
+
+    def row(v):
+        return {k: a[v] for k, a in cols.items()}
+
+    step_compile = None
+    if step_calls > 0:
+        skey = ("variants", static, 1, str(device))
+        if skey not in _STEPS:
+
+            def mpc_step(hp, state, x, key):
+                u, state, info = controller_of(hp).step(state, x, key)
+                return u, state, info, task.step(x, u)
+
+            step = jax.jit(mpc_step)
+            t0 = time.perf_counter()
+            jax.block_until_ready(step(row(0), build(first)[1].init(), x0s[0], keys[0]))
+            _STEPS[skey] = (step, time.perf_counter() - t0)
+        step, step_compile = _STEPS[skey]
+
+    records = []
+    for v, pair in enumerate(pairs):
+        median_step = None
+        if step_calls > 0:
+            controller = build(pair)[1]
+            one = functools.partial(step, row(v))
+            median_step = time_mpc_step(one, controller, x0s[0], keys[0], step_calls)
+        recs = episode_records(
+            pair,
+            task,
+            seeds,
+            settings[pair.key],
+            jax.tree.map(lambda a, v=v: a[v], result),
+            max_steps=max_steps,
+            batch_s=batch_s,
+            compile_s=compile_s,
+            reused=reused,
+            n_dev=n_dev,
+            median_step=median_step,
+            step_compile=step_compile,
+            traced=traced,
+            batched_variants=len(pairs),
+        )
+        if on_records is not None:
+            on_records(pair, recs)
+        records += recs
     return records
 
 
@@ -238,12 +493,98 @@ def device_list(parser, device: Any, num_devices: int | None) -> list[Any]:
     return ordered[: num_devices or len(available)]
 
 
+# --------------------------------------------------------------------------------------
+# The watchdog
+# --------------------------------------------------------------------------------------
+# How often the watchdog looks, in seconds (at most; tests make it small).
+WATCHDOG_POLL_S = 30.0
+
+
+class Watchdog:
+    """A daemon thread that reports when :meth:`beat` has not been called for
+    ``minutes`` (``0``: no thread): one line on stderr naming what is running, and
+    the Python stacks of all threads (``faulthandler``) in a new file in ``out``.
+    It never stops the run; while the stall lasts it reports again every ``minutes``.
+
+    Progress is a beat: a pair (or a group of variants) starting or finishing. A
+    pair's compile and episodes run inside XLA without a beat, so ``minutes`` must
+    exceed the longest normal pair (a full-length CPU pair: about 40 minutes).
+    """
+
+    def __init__(self, out: Path, minutes: float):
+        self.out = out
+        self.limit_s = 60.0 * minutes
+        self.reports: list[Path] = []  # stack files written
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.beat("starting")
+
+    def beat(self, what: str) -> None:
+        """Progress: ``what`` (e.g. a pair's key) is what runs from now on."""
+        with self._lock:
+            self._what, self._since, self._due = what, time.monotonic(), self.limit_s
+
+    def __enter__(self) -> Watchdog:
+        if self.limit_s > 0:
+            self._thread = threading.Thread(target=self._watch, name="into-bench-watchdog")
+            self._thread.daemon = True
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(min(WATCHDOG_POLL_S, self.limit_s / 2)):
+            with self._lock:
+                what, idle, due = self._what, time.monotonic() - self._since, self._due
+                if idle >= due:
+                    self._due += self.limit_s  # the next report, if the stall lasts
+            if idle >= due:
+                self._report(what, idle)
+
+    def _report(self, what: str, idle_s: float) -> None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        path = self.out / f"watchdog-{stamp}-{os.getpid()}-{secrets.token_hex(3)}.txt"
+        try:
+            with open(path, "x", encoding="utf-8") as f:
+                f.write(f"into-bench watchdog: no progress in {what} for {idle_s / 60:.1f} min\n")
+                f.flush()
+                faulthandler.dump_traceback(file=f, all_threads=True)
+            where = f"Python stacks of all threads: {path}"
+            self.reports.append(path)
+        except OSError as err:
+            where = f"could not write the stacks to {path}: {err.strerror or err}"
+        print(
+            f"into-bench: watchdog: {what} has made no progress for {idle_s / 60:.1f} minutes "
+            f"(not stopped; a stall? see benchmarks/PERF.md section 9); {where}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+# --------------------------------------------------------------------------------------
+# A whole run
+# --------------------------------------------------------------------------------------
 def execute(parser, opts: RunOptions, pairs: Sequence[Pair], argv: Sequence[str]) -> list[dict]:
-    """Validates, runs the unfinished pairs (each part written as it finishes), reports."""
+    """Validates, runs the unfinished pairs (each part written as it finishes), reports.
+
+    With ``opts.batch_variants`` the unfinished pairs run in the groups of
+    :func:`group_pairs` (:func:`run_group`); a group of one runs as :func:`run_pair`.
+    """
+    with Watchdog(opts.out, opts.watchdog_minutes) as dog:
+        return _execute(parser, opts, pairs, argv, dog)
+
+
+def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]:
     import jax
     from tqdm import tqdm
 
     devices = device_list(parser, opts.device, opts.num_devices)
+    dog.beat("building the tasks and controllers")
     settings = validate_pairs(parser, pairs, opts.seeds)
     out = opts.out
     done = store.finished_pairs(parser, out, pairs, settings, opts.resume, opts.overwrite)
@@ -258,17 +599,55 @@ def execute(parser, opts: RunOptions, pairs: Sequence[Pair], argv: Sequence[str]
         cache_dir=opts.cache_dir,
     )
 
-    bar = tqdm(pairs, desc="into-bench", unit="pair", disable=not opts.progress, file=sys.stderr)
-    for pair in bar:
-        bar.set_postfix_str(pair.key)
-        if pair.key in done:
-            continue
-        with jax.default_device(opts.device):
-            records = run_pair(
-                pair, opts.seeds, settings[pair.key], opts.step_timing_calls, opts.device, devices
-            )
+    todo = [p for p in pairs if p.key not in done]
+    groups = group_pairs(todo, settings) if opts.batch_variants else [[p] for p in todo]
+    bar = tqdm(
+        total=len(pairs),
+        initial=len(pairs) - len(todo),
+        desc="into-bench",
+        unit="pair",
+        disable=not opts.progress,
+        file=sys.stderr,
+    )
+
+    def finished(pair: Pair, records: list[dict]) -> None:
         store.write_part(out, pair, records)
+        bar.update()
+        dog.beat(f"what comes after {pair.key}")
+
+    def alone(pair: Pair) -> None:
+        dog.beat(pair.key)
+        step_calls = opts.step_timing_calls
+        records = run_pair(pair, opts.seeds, settings[pair.key], step_calls, opts.device, devices)
+        finished(pair, records)
+
+    for group in groups:
+        more = f" (and {len(group) - 1} more variants in one program)" if len(group) > 1 else ""
+        bar.set_postfix_str(group[0].key + more)
+        with jax.default_device(opts.device):
+            if len(group) == 1:
+                alone(group[0])
+                continue
+            dog.beat(group[0].key + more)
+            try:
+                run_group(
+                    group,
+                    opts.seeds,
+                    settings,
+                    opts.step_timing_calls,
+                    opts.device,
+                    devices,
+                    on_records=finished,
+                )
+            except BatchUnsupported as err:  # raised before anything ran
+                print(
+                    f"into-bench: cannot batch the variants ({err}); running them one by one",
+                    file=sys.stderr,
+                )
+                for pair in group:
+                    alone(pair)
     bar.close()
+    dog.beat("writing results.jsonl")
     n = store.rebuild_results(out)
     print(f"wrote {n} episodes to {out / 'results.jsonl'} (manifest: {out / 'manifest.json'})")
     keys = {p.key for p in pairs}

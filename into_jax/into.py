@@ -130,8 +130,16 @@ class StepSamples(NamedTuple):
     info: SamplerInfo
 
 
-def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: str):
-    """``Sigma_c,t^-1``: ``[T, nu, nu]``, and whether it is finite and PD at every t."""
+def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
+    """``Sigma_c,t^-1``: ``[T, nu, nu]``, and whether it is finite and PD at every t.
+
+    ``covariance``: ``"quu"``, ``"schur"``, or a traced bool (``True``: ``"schur"``),
+    for which both forms are computed and one is selected.
+    """
+    if sampler.is_traced(covariance):
+        (h_q, ok_q), (h_s, ok_s) = (ilqg_precision(result, beta, c) for c in ("quu", "schur"))
+        schur = jnp.asarray(covariance, bool)
+        return jnp.where(schur, h_s, h_q), jnp.where(schur, ok_s, ok_q)
     H = result.Quu
     if covariance == "schur":
         nx = result.Qxx.shape[-1]
@@ -181,11 +189,11 @@ def sampler_controller(
     least one noisy sample must remain.
 
     ``lambda_``, ``beta``, ``k`` and a scalar ``noise_sigma`` may be traced arrays,
-    and ``sample_around`` / ``candidates`` traced booleans (``True``: around
-    ``u_iLQG``; with the candidates). Build the controller inside the jitted function:
-    one compiled program then serves every value, and a sweep is a ``vmap`` over
-    them. Range checks only run on concrete values; with a traced ``k`` the iLQG
-    term is always computed.
+    and ``sample_around`` / ``candidates`` / ``covariance`` traced booleans (``True``:
+    around ``u_iLQG``; with the candidates; ``"schur"``). Build the controller inside
+    the jitted function: one compiled program then serves every value, and a sweep is
+    a ``vmap`` over them. Range checks only run on concrete values; with a traced
+    ``k`` the iLQG term is always computed.
 
     ``merge_rollouts`` (a speed switch; results are the same): when the samples do not
     depend on iLQG (``sample_around="previous"``), roll them out in the same batch as
@@ -203,7 +211,8 @@ def sampler_controller(
     around_traced = sampler.is_traced(sample_around)
     if not around_traced:
         check_choice("sample_around", sample_around, ("previous", "ilqg"))
-    check_choice("covariance", covariance, ("quu", "schur"))
+    if not sampler.is_traced(covariance):  # a traced bool: True is "schur"
+        check_choice("covariance", covariance, ("quu", "schur"))
     check_choice("mixing", mixing, ("fixed", "agreement"))
     candidates_traced = sampler.is_traced(candidates)
     if not candidates_traced and not isinstance(candidates, bool):
@@ -384,7 +393,7 @@ def into(
       k: mixing in ``[0, 1]`` (1: all weight on the iLQG distribution).
       noise_sigma: sampling covariance ``Sigma`` (scalar, ``[nu]`` or ``[nu, nu]``).
       sample_around: ``"previous"`` (the shifted plan) or ``"ilqg"``.
-      covariance: ``"quu"`` or ``"schur"``.
+      covariance: ``"quu"`` or ``"schur"`` (or a traced bool, ``True``: ``"schur"``).
       candidates: beyond the paper: the first two of the ``K`` samples are the
         shifted previous plan and ``u_iLQG`` themselves (zero noise); see
         :func:`sampler_controller`.

@@ -78,6 +78,8 @@ def test_run_writes_jsonl_and_manifest(base_run):
         assert 1 <= r["steps"] <= 8 and r["episode_steps"] == 8
         assert r["compile_time_s"] > 0 and r["median_step_time_s"] > 0
         assert r["planning_time_s"] <= r["batch_time_s"] + 1e-12
+        # run does not batch variants unless asked (--batch-variants).
+        assert r["batched_variants"] == 1 and r["traced_hyperparameters"] == []
     assert {(r["label"], r["seed"]) for r in recs} == {
         (lab, s) for lab in ("mppi", "mppi[num_samples=4]") for s in (0, 1)
     }
@@ -152,7 +154,9 @@ def test_deterministic(base_run, tmp_path, monkeypatch, capsys):
     out = tmp_path / "b"
     assert cli.main(["run", *args, "--out", str(out)]) == 0
     # The run names the compilation cache it uses (the folder the manifest records).
-    assert f"JAX compilation cache: {os.environ['INTO_JAX_CACHE_DIR']} (" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"JAX compilation cache: {os.environ['INTO_JAX_CACHE_DIR']} (" in err
+    assert "watchdog" not in err and not list(out.glob("watchdog-*"))  # a normal run
     again = {r["seed"]: (r["cost"], r["steps"], r["success"]) for r in _records(out)}
     first = {
         r["seed"]: (r["cost"], r["steps"], r["success"])

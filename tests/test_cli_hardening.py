@@ -77,6 +77,25 @@ CASES = {
         _corrupt_part,
         ["--resume", "cartpole__mppi.jsonl: line 2", "--overwrite"],
     ),
+    "watchdog-negative": (
+        lambda t: [*RUN, "--out", str(t / "o"), "--watchdog-minutes=-1"],
+        ["--watchdog-minutes", "minutes >= 0", "'-1'"],
+    ),
+    "watchdog-not-a-number": (
+        lambda t: [*RUN, "--out", str(t / "o"), "--watchdog-minutes", "soon"],
+        ["--watchdog-minutes", "expected a number of minutes", "'soon'"],
+    ),
+    "watchdog-nan": (
+        lambda t: [*RUN, "--out", str(t / "o"), "--watchdog-minutes", "nan"],
+        ["--watchdog-minutes", "finite"],
+    ),
+    "ablate-watchdog-negative": (
+        lambda t: (
+            ["ablate", "--task", "cartpole", "--seeds", "1", "--out", str(t / "o")]
+            + ["--watchdog-minutes=-0.5"]
+        ),
+        ["--watchdog-minutes", "minutes >= 0"],
+    ),
     "ablate-unknown-task": (
         lambda t: ["ablate", "--task", "nope", "--seeds", "1", "--out", str(t / "o")],
         ["--task: unknown task 'nope'"],
@@ -283,3 +302,54 @@ def test_corrupt_manifest_is_kept_beside_the_new_one(tmp_path, capsys):
     assert "manifest.json" in err and kept[0].name in err
     man = json.loads((tmp_path / "manifest.json").read_text(encoding="utf-8"))
     assert man["commands"] == ["into-bench run"]
+
+
+# -- the watchdog (issue 14) -----------------------------------------------------------------
+def _fake_pair(sleep_s: float):
+    """A stand-in for ``runner.run_pair`` that takes ``sleep_s`` and compiles nothing."""
+    template = json.loads(GOOD_LINE)
+
+    def slow_pair(pair, seeds, *args, **kwargs):
+        time.sleep(sleep_s)
+        return [
+            dict(template, task=pair.task, method=pair.method, label=pair.label, seed=s)
+            for s in seeds
+        ]
+
+    return slow_pair
+
+
+def test_watchdog_reports_a_stalled_pair_and_lets_it_finish(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(runner, "WATCHDOG_POLL_S", 0.01)
+    monkeypatch.setattr(runner, "run_pair", _fake_pair(0.6))
+    out = tmp_path / "o"
+    # 0.003 minutes = 0.18 s without progress.
+    assert cli.main([*RUN, "--out", str(out), "--watchdog-minutes", "0.003"]) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "watchdog" in line]
+    ours = [line for line in lines if "cartpole__mppi has made no progress for" in line]
+    assert ours, err
+    line = ours[0]
+    assert line.startswith("into-bench: watchdog: ") and "minutes" in line
+    assert "benchmarks/PERF.md section 9" in line and "not stopped" in line
+    stacks = sorted(out.glob("watchdog-*.txt"))
+    assert len(stacks) == len(lines)  # one file per report, each name unique
+    path = Path(line.rsplit("Python stacks of all threads: ", 1)[1])
+    assert path in stacks
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("into-bench watchdog: no progress in cartpole__mppi")
+    assert "slow_pair" in text  # the main thread's stack, caught in the stalled pair
+    assert "Thread 0x" in text or "Current thread" in text
+    # The run itself went on to the end.
+    assert len(cli.read_jsonl(out / "results.jsonl")) == 1
+
+
+@pytest.mark.parametrize("minutes", ["0.5", "0"])
+def test_watchdog_is_silent_on_a_normal_run_and_off_at_0(minutes, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(runner, "WATCHDOG_POLL_S", 0.01)
+    # With 0 the watchdog is off: even a pair far slower than the polls is not reported.
+    monkeypatch.setattr(runner, "run_pair", _fake_pair(0.0 if minutes != "0" else 0.3))
+    out = tmp_path / "o"
+    assert cli.main([*RUN, "--out", str(out), "--watchdog-minutes", minutes]) == 0
+    assert "watchdog" not in capsys.readouterr().err
+    assert not list(out.glob("watchdog-*"))
