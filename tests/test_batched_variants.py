@@ -82,6 +82,7 @@ def separate(tmp_path_factory):
     return out, len(runner._PROGRAMS) - programs
 
 
+@pytest.mark.slow  # about 4 compiles of the CLI's programs (minutes on CI)
 def test_batched_variants_compile_once_and_equal_separate_pairs(batched, separate):
     out_b, new_programs, new_steps = batched
     out_s, new_separate = separate
@@ -118,6 +119,7 @@ def test_batched_variants_compile_once_and_equal_separate_pairs(batched, separat
     assert man_b["pairs"] == man_s["pairs"]
 
 
+@pytest.mark.slow  # about 4 compiles of the CLI's programs (minutes on CI)
 def test_resume_of_a_group(batched, separate, tmp_path, monkeypatch):
     import shutil
 
