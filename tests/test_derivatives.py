@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import pytest
 from fast_compile import fast_jit
 
 import tasks
@@ -94,3 +95,29 @@ def test_quadratize_matches_closed_form():
     np.testing.assert_allclose(cd.luu[1], 2 * R, rtol=1e-6)
     np.testing.assert_allclose(cd.lu, 2 * np.asarray(U) @ R, rtol=1e-6)
     assert np.all(np.asarray(cd.lux) == 0)
+
+
+@pytest.mark.slow  # two x64 compiles of the finger step (about a minute each on CI)
+@pytest.mark.xfail(
+    strict=True,
+    reason="MJX 3.17 jacfwd through a sticking frictionloss row: -6.63 vs 0.142 (FD)",
+)
+def test_jacfwd_of_the_finger_step_at_rest_matches_central_differences_x64():
+    # The spinner at rest is held by its hinge's frictionloss (sticking). Central
+    # differences of the MJX step itself (and C MuJoCo's mjd_transitionFD) give
+    # d(omega')/d(omega) = 0.142; jacfwd gives -6.625, an unstable linear model whose
+    # product over 75 steps (10^61.6) overflows iLQG's float32 Riccati recursion
+    # (python -m benchmarks.linearization --task finger_spinner --x64). Without the
+    # frictionloss both give 0.894. Strict: when MJX's derivative is fixed this passes,
+    # and the finger's iLQG row must be re-measured.
+    from tasks import finger_spinner
+
+    with jax.enable_x64(True):
+        task = finger_spinner.make()
+        x, u = jnp.asarray(task.x0, jnp.float64), jnp.zeros(task.nu, jnp.float64)
+        A, _ = fast_jit(lambda x, u: derivatives.step_jacobians(task, x, u))(x, u)
+        step = fast_jit(task.step)
+        eps = 1e-6
+        e = jnp.zeros(task.nx, jnp.float64).at[5].set(eps)
+        column = (step(x + e, u) - step(x - e, u)) / (2 * eps)
+    np.testing.assert_allclose(np.asarray(A)[:, 5], np.asarray(column), rtol=1e-5, atol=1e-7)
