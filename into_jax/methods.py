@@ -1,5 +1,9 @@
 """Method registry: ``make_controller("into", task, lambda_=0.2)``.
 
+The one list of methods is :data:`METHODS`, filled by :func:`register_method` (the
+built-in eight below; a user's own method registers the same way and is then known to
+``make_controller``, ``hyperparameters`` and the CLI's ``--methods``).
+
 A task's ``defaults[method]`` supply the paper's hyperparameters; keyword
 overrides win. :data:`PAPER_METHODS` are the paper's four (Table I); the rest are
 beyond the paper: ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``,
@@ -22,26 +26,61 @@ from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
 from into_jax.ps import ps
-from into_jax.task import METHODS as _TASK_METHODS
 from into_jax.task import Task
 
-METHODS: dict[str, Callable[..., Controller]] = {
-    "into": into,
-    "mppi": mppi,
-    "naive": naive,
-    "ilqg": ilqg,
-    "into-adaptive": into_adaptive,
-    "ps": ps,
-    "cem": cem,
-    "gradshoot": gradshoot,
-}
-PAPER_METHODS: tuple[str, ...] = ("into", "mppi", "naive", "ilqg")
-assert tuple(METHODS) == _TASK_METHODS
+# The one list of methods: name -> factory ``f(task, **hyperparameters) -> Controller``.
+# Filled by register_method below (and by users, for their own methods).
+METHODS: dict[str, Callable[..., Controller]] = {}
+_PAPER: list[str] = []
+
+
+def register_method(
+    name: str,
+    factory: Callable[..., Controller],
+    *,
+    paper: bool = False,
+    recommended: dict[str, Any] | None = None,
+    paper_values: dict[str, Any] | None = None,
+) -> None:
+    """Adds ``factory`` to the registry under ``name``.
+
+    Args:
+      name: the method's name in :func:`make_controller` and the CLI (``into-bench
+        run --methods NAME``); must be new.
+      factory: ``factory(task, **hyperparameters) -> Controller``; its keyword-only
+        parameters are the method's valid keys (:func:`valid_keys`), its defaults the
+        values used when neither the task's table nor an override gives one.
+      paper: one of the paper's four methods (Table I's columns, in registration order).
+      recommended: an overlay of settings beyond the paper, the method's default preset
+        (:data:`RECOMMENDED`); needs ``paper_values``, the paper's value of each of its
+        keys (:data:`PAPER_VALUES`).
+    """
+    if not isinstance(name, str) or not name or "[" in name or "," in name:
+        raise ValueError(f"name: expected a non-empty string without '[' or ',', got {name!r}")
+    if name in METHODS:
+        raise ValueError(f"name: method {name!r} is already registered")
+    if not callable(factory):
+        raise TypeError(f"factory: expected a callable, got {type(factory).__name__}")
+    if (recommended is None) != (paper_values is None) or (
+        recommended is not None and recommended.keys() != paper_values.keys()
+    ):
+        raise ValueError("recommended, paper_values: give both, with the same keys")
+    METHODS[name] = factory
+    if paper:
+        _PAPER.append(name)
+    if recommended is not None:
+        RECOMMENDED[name], PAPER_VALUES[name] = dict(recommended), dict(paper_values)
+        DEFAULT_PRESET[name] = "recommended"
 
 
 def names() -> list[str]:
     """Every registered method, the paper's four first."""
-    return list(METHODS)
+    return [*_PAPER, *(m for m in METHODS if m not in _PAPER)]
+
+
+def paper_methods() -> tuple[str, ...]:
+    """The paper's four methods (Table I's columns): into, mppi, naive, ilqg."""
+    return tuple(_PAPER)
 
 
 # Presets: "paper" is the task's table of the paper's settings (``task.defaults``);
@@ -50,11 +89,22 @@ def names() -> list[str]:
 # only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
 # PAPER_VALUES holds the paper's value of every key a recommendation sets, so that the
 # settings of either preset, passed back as overrides, give the same controller.
-RECOMMENDED: dict[str, dict[str, Any]] = {"into": {"candidates": True}}
-PAPER_VALUES: dict[str, dict[str, Any]] = {"into": {"candidates": False}}
+RECOMMENDED: dict[str, dict[str, Any]] = {}
+PAPER_VALUES: dict[str, dict[str, Any]] = {}
 PRESETS: tuple[str, ...] = ("paper", "recommended")
-DEFAULT_PRESET: dict[str, str] = {"into": "recommended"}
-assert all(RECOMMENDED[m].keys() == PAPER_VALUES[m].keys() for m in RECOMMENDED)
+DEFAULT_PRESET: dict[str, str] = {}
+
+register_method(
+    "into", into, paper=True, recommended={"candidates": True}, paper_values={"candidates": False}
+)
+register_method("mppi", mppi, paper=True)
+register_method("naive", naive, paper=True)
+register_method("ilqg", ilqg, paper=True)
+register_method("into-adaptive", into_adaptive)
+register_method("ps", ps)
+register_method("cem", cem)
+register_method("gradshoot", gradshoot)
+PAPER_METHODS: tuple[str, ...] = paper_methods()  # the built-in four, for imports
 
 
 def presets(method: str) -> tuple[str, ...]:

@@ -50,7 +50,6 @@ _COLLIDABLE_TYPES = {
     mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
     mujoco.mjtGeom.mjGEOM_BOX: "box",
 }
-METHODS = ("into", "mppi", "naive", "ilqg", "into-adaptive", "ps", "cem", "gradshoot")
 
 
 def _no_contact_features(data: mjx.Data) -> jax.Array:
@@ -291,11 +290,8 @@ class Task:
                     f"defaults: entry {m!r} must be a mapping of hyperparameters, got "
                     f"{type(d).__name__}"
                 )
-        self.defaults = (
-            {m: dict(defaults.get(m, {})) for m in METHODS}
-            if defaults
-            else {m: {} for m in METHODS}
-        )
+        # Any method names: the registry (into_jax.methods) owns the list of methods.
+        self.defaults = {m: dict(d) for m, d in (defaults or {}).items()}
         self._check_functions()
 
     def _vector(self, value: Any, arg: str) -> jax.Array:
