@@ -25,7 +25,21 @@ def is_traced(value: Any) -> bool:
 
 
 def check_positive(name: str, value: Any) -> float:
-    """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is."""
+    """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is.
+
+    Examples:
+      >>> from into_jax.checks import check_positive
+      >>> check_positive("lambda_", 2)
+      2.0
+      >>> check_positive("lambda_", 0)
+      Traceback (most recent call last):
+      ...
+      ValueError: lambda_: must be a finite number > 0, got 0
+      >>> check_positive("lambda_", "big")
+      Traceback (most recent call last):
+      ...
+      TypeError: lambda_: expected a positive number, got 'big'
+    """
     if is_traced(value):
         return value
     try:
@@ -38,7 +52,22 @@ def check_positive(name: str, value: Any) -> float:
 
 
 def check_int(name: str, value: Any, minimum: int = 1) -> int:
-    """An integer ``>= minimum`` (a NumPy integer is accepted; ``bool`` is not)."""
+    """An integer ``>= minimum`` (a NumPy integer is accepted; ``bool`` is not).
+
+    Examples:
+      >>> import numpy as np
+      >>> from into_jax.checks import check_int
+      >>> check_int("num_samples", np.int64(8))
+      8
+      >>> check_int("num_samples", 2.5)
+      Traceback (most recent call last):
+      ...
+      TypeError: num_samples: expected an integer >= 1, got 2.5
+      >>> check_int("horizon", 1, minimum=2)
+      Traceback (most recent call last):
+      ...
+      ValueError: horizon: must be an integer >= 2, got 1
+    """
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, np.integer):
             value = int(value)
@@ -57,7 +86,17 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
 
 
 def check_unit(name: str, value: Any) -> float:
-    """A number in ``[0, 1]``, as a float; a traced value (inside ``jit``) passes as is."""
+    """A number in ``[0, 1]``, as a float; a traced value (inside ``jit``) passes as is.
+
+    Examples:
+      >>> from into_jax.checks import check_unit
+      >>> check_unit("k", 1)
+      1.0
+      >>> check_unit("k", 1.5)
+      Traceback (most recent call last):
+      ...
+      ValueError: k: must be in [0, 1], got 1.5
+    """
     if is_traced(value):
         return value
     try:

@@ -53,7 +53,14 @@ class Controller(NamedTuple):
 
 
 def shift_plan(U: jax.Array) -> jax.Array:
-    """Receding horizon: drop ``U[0]``, move the rest forward, append a zero control."""
+    """Receding horizon: drop ``U[0]``, move the rest forward, append a zero control.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from into_jax import shift_plan
+      >>> shift_plan(jnp.array([[1.0], [2.0], [3.0]])).tolist()
+      [[2.0], [3.0], [0.0]]
+    """
     return jnp.concatenate([U[1:], jnp.zeros_like(U[:1])], axis=0)
 
 

@@ -35,6 +35,7 @@ class StateLayout(NamedTuple):
 
 
 def state_layout(mj_model: mujoco.MjModel) -> StateLayout:
+    """The block sizes ``(nq, nv, na)`` of ``mj_model``'s state vector."""
     return StateLayout(int(mj_model.nq), int(mj_model.nv), int(mj_model.na))
 
 

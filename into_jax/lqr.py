@@ -81,6 +81,17 @@ def box_qp(
     Returns:
       ``(x [n], free [n] bool, L)`` with ``L`` the Cholesky factor of ``H`` on the free set.
       Without active bounds the first Newton step is exact: ``x = -H^-1 g``.
+
+    Examples:
+      The unconstrained minimiser ``(2, -0.5)`` leaves the box ``[-1, 1]^2``: the first
+      coordinate is clamped at its bound and the second stays free.
+
+      >>> import jax.numpy as jnp
+      >>> from into_jax.lqr import box_qp
+      >>> lower, upper = -jnp.ones(2), jnp.ones(2)
+      >>> x, free, L = box_qp(jnp.eye(2), jnp.array([-2.0, 0.5]), lower, upper, jnp.zeros(2))
+      >>> x.tolist(), free.tolist()
+      ([1.0, -0.5], [False, True])
     """
     x, free, L, _ = _box_qp(H, g, lower, upper, x0)
     return x, free, L

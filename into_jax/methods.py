@@ -40,7 +40,13 @@ assert tuple(METHODS) == _TASK_METHODS
 
 
 def names() -> list[str]:
-    """Every registered method, the paper's four first."""
+    """Every registered method, the paper's four first.
+
+    Examples:
+      >>> import into_jax
+      >>> into_jax.method_names()
+      ['into', 'mppi', 'naive', 'ilqg', 'into-adaptive', 'ps', 'cem', 'gradshoot']
+    """
     return list(METHODS)
 
 
@@ -58,7 +64,17 @@ assert all(RECOMMENDED[m].keys() == PAPER_VALUES[m].keys() for m in RECOMMENDED)
 
 
 def presets(method: str) -> tuple[str, ...]:
-    """The presets ``method`` has: ``("paper",)`` or ``("paper", "recommended")``."""
+    """The presets ``method`` has: ``("paper",)`` or ``("paper", "recommended")``.
+
+    Examples:
+      >>> from into_jax.methods import presets
+      >>> presets("into"), presets("mppi")
+      (('paper', 'recommended'), ('paper',))
+      >>> presets("lqr")
+      Traceback (most recent call last):
+      ...
+      ValueError: method: unknown method 'lqr'; known: into, mppi, naive, ilqg, ...
+    """
     _check_method(method)
     return PRESETS if method in RECOMMENDED else PRESETS[:1]
 
@@ -77,6 +93,22 @@ def hyperparameters(
     value of each key a recommendation sets, :data:`PAPER_VALUES`); ``"recommended"``:
     those with the method's recommended overlay (:data:`RECOMMENDED`); ``None``: the
     method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides win over both.
+
+    Examples:
+      Building the task loads its model (about a second); nothing is compiled.
+
+      >>> import into_jax, tasks
+      >>> task = tasks.get("cartpole")
+      >>> into_jax.hyperparameters("mppi", task)
+      {'num_samples': 3, 'lambda_': 0.1, 'noise_sigma': 0.25}
+      >>> into_jax.hyperparameters("into", task, preset="paper", lambda_=0.2)["lambda_"]
+      0.2
+      >>> into_jax.hyperparameters("into", task)["candidates"]  # the recommended overlay
+      True
+      >>> into_jax.hyperparameters("mppi", task, preset="recommended")
+      Traceback (most recent call last):
+      ...
+      ValueError: preset: mppi has the presets paper; got 'recommended'
     """
     _check_method(method)
     name = DEFAULT_PRESET.get(method, "paper") if preset is None else preset
@@ -99,6 +131,15 @@ def make_controller(
       preset: ``"paper"`` or ``"recommended"`` (see :func:`hyperparameters`);
         ``None`` picks the method's default.
       **overrides: hyperparameters that replace the preset's.
+
+    Examples:
+      A misspelt hyperparameter is refused before anything is built:
+
+      >>> import into_jax, tasks
+      >>> into_jax.make_controller("mppi", tasks.get("cartpole"), lamda=0.2)
+      Traceback (most recent call last):
+      ...
+      TypeError: mppi: unexpected hyperparameter 'lamda'; valid: ...
     """
     params = hyperparameters(method, task, preset, **overrides)  # validates the name first
     valid = valid_keys(method)

@@ -238,6 +238,20 @@ def weigh(
 
     Shapes (checked with ``chex``: an ``AssertionError`` is a caller's bug): ``S: [K]``,
     ``V: [K, T, nu]``, ``U_m: [T, nu]``.
+
+    Examples:
+      Two samples of one step of one control around ``U_m = 0`` (so MPPI's prior term
+      is zero); the cheaper sample (cost 0 against ``log 3``) gets weight 3/4:
+
+      >>> import jax.numpy as jnp
+      >>> from into_jax.sampler import make_noise, weigh
+      >>> S = jnp.array([0.0, jnp.log(3.0)])
+      >>> V = jnp.array([[[1.0]], [[-1.0]]])
+      >>> step = weigh(S, V, jnp.zeros((1, 1)), make_noise(1.0, 1), lambda_=1.0)
+      >>> [round(float(w), 4) for w in step.weights], round(float(step.U[0, 0]), 4)
+      ([0.75, 0.25], 0.5)
+      >>> print(f"{float(step.ess):.4f}")
+      1.6000
     """
     chex.assert_rank(V, 3)
     chex.assert_shape(S, V.shape[:1])

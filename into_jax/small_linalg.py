@@ -50,6 +50,18 @@ def cholesky(H: jax.Array) -> jax.Array:
 
     Returns:
       ``L [..., n, n]``, lower triangular, same dtype as ``H``.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from into_jax.small_linalg import cholesky
+      >>> cholesky(jnp.array([[4.0, 2.0], [2.0, 5.0]])).tolist()
+      [[2.0, 0.0], [1.0, 2.0]]
+
+      A matrix that is not positive definite gives a NaN factor:
+
+      >>> L = cholesky(jnp.array([[1.0, 2.0], [2.0, 1.0]]))
+      >>> bool(jnp.all(jnp.isfinite(L)))
+      False
     """
     if not _unrolled(H):
         return jnp.linalg.cholesky(H)
@@ -98,6 +110,17 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
 
     Returns:
       ``x``, the shape of ``b``.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from into_jax.small_linalg import cho_solve, cholesky
+      >>> H = jnp.array([[4.0, 2.0], [2.0, 5.0]])
+      >>> cho_solve(cholesky(H), jnp.array([2.0, 7.0])).tolist()
+      [-0.25, 1.5]
+      >>> cho_solve(cholesky(H), jnp.ones(3))
+      Traceback (most recent call last):
+      ...
+      ValueError: cho_solve wants L [n, n] and b [n] or [n, m]; got (2, 2), (3,)
     """
     if L.ndim != 2 or b.ndim not in (1, 2) or b.shape[0] != L.shape[0]:
         raise ValueError(f"cho_solve wants L [n, n] and b [n] or [n, m]; got {L.shape}, {b.shape}")

@@ -20,7 +20,13 @@ _REGISTRY = {
 
 
 def names() -> list[str]:
-    """Registered task names."""
+    """Registered task names.
+
+    Examples:
+      >>> import tasks
+      >>> tasks.names()
+      ['cartpole', 'finger_spinner', 'push_object', 'obstacle_avoidance']
+    """
     return list(_REGISTRY)
 
 
@@ -32,6 +38,16 @@ def get(name: str, **overrides: Any) -> Task:
 
 
 def default_config(name: str) -> dict[str, Any]:
+    """The settings ``get(name)`` builds from (a fresh dict; ``get``'s overrides replace entries).
+
+    Examples:
+      >>> import tasks
+      >>> config = tasks.default_config("cartpole")
+      >>> config["horizon"], config["episode_steps"]
+      (75, 1500)
+      >>> sorted(config["defaults"]["mppi"])
+      ['lambda_', 'noise_sigma', 'num_samples']
+    """
     if name not in _REGISTRY:
         raise ValueError(f"task: unknown task {name!r}; known tasks: {', '.join(_REGISTRY)}")
     return importlib.import_module(_REGISTRY[name]).default_config()
