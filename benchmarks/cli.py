@@ -458,7 +458,7 @@ def cmd_run(parser, args, argv) -> int:
 
     pairs_fn = standard_pairs(parser, args.tasks, args.methods)
     records = _prepare_run(parser, args, argv, pairs_fn)
-    print(report.markdown_table(records, manifest=load_manifest(Path(args.out))))
+    print(report.markdown_table(records))
     return 0
 
 
@@ -482,7 +482,7 @@ def cmd_ablate(parser, args, argv) -> int:
     from benchmarks import report
 
     records = _prepare_run(parser, args, argv, ablation_pairs(parser, args.task))
-    print(report.markdown_table(records, manifest=load_manifest(Path(args.out))))
+    print(report.markdown_table(records))
     return 0
 
 

@@ -65,13 +65,6 @@ PAPER_TABLE_I: dict[str, dict[str, tuple[float | None, float, float | None]]] = 
         "ilqg": (None, 0, None),
     },
 }
-# The paper's sample counts (Section V-B), for the "fewer samples" claim.
-PAPER_SAMPLES = {
-    "cartpole": {"into": 3, "mppi": 3},
-    "finger_spinner": {"into": 10, "mppi": 30},
-    "push_object": {"into": 50, "mppi": 80},
-    "obstacle_avoidance": {"into": 50, "mppi": 100},
-}
 
 
 # --------------------------------------------------------------------------------------
@@ -271,7 +264,7 @@ def long_table(stats: dict) -> str:
     return "\n".join(lines)
 
 
-def markdown_table(records: Iterable[dict], manifest: dict | None = None) -> str:
+def markdown_table(records: Iterable[dict]) -> str:
     """Our Table I (and a per-variant table when there are ablation labels)."""
     stats = summarize(records)
     parts = []

@@ -231,7 +231,7 @@ def episode_records(
             steps=n,
             guard_steps=int(result.guard_steps[i]),
             plant_nonfinite=bool(result.plant_nonfinite[i]),
-            failed=bool(result.failed[i]) if hasattr(result, "failed") else None,
+            failed=bool(result.failed[i]),
             **weight_diagnostics(result.diagnostics, i, n),
             episode_steps=int(task.episode_steps),
             horizon=int(task.horizon),
