@@ -28,3 +28,15 @@ def _fresh_trace_caches_around_x64(request):
     yield
     if x64:
         jax.clear_caches()
+
+
+@pytest.fixture(scope="module")
+def cli_cache_dir(tmp_path_factory):
+    """The CLI's compilation cache in a temporary folder for one test module, unless the
+    caller set ``INTO_JAX_CACHE_DIR`` (then that one is kept)."""
+    if not os.environ.get("INTO_JAX_CACHE_DIR"):
+        os.environ["INTO_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
+        yield
+        del os.environ["INTO_JAX_CACHE_DIR"]
+    else:
+        yield

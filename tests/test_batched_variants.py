@@ -11,7 +11,6 @@ program is compiled once for the whole file.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import jax
@@ -48,14 +47,7 @@ LABELS = VARIANTS.split(",", 1)
 PARTS = [part_stem(f"cartpole__{label}") + ".jsonl" for label in LABELS]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory):
-    if not os.environ.get("INTO_JAX_CACHE_DIR"):
-        os.environ["INTO_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
-        yield
-        del os.environ["INTO_JAX_CACHE_DIR"]
-    else:
-        yield
+pytestmark = pytest.mark.usefixtures("cli_cache_dir")
 
 
 def _records(out: Path) -> dict[tuple[str, int], dict]:

@@ -46,14 +46,7 @@ FIELDS = {
 }
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory):
-    if not os.environ.get("INTO_JAX_CACHE_DIR"):
-        os.environ["INTO_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax_cache"))
-        yield
-        del os.environ["INTO_JAX_CACHE_DIR"]
-    else:
-        yield
+pytestmark = pytest.mark.usefixtures("cli_cache_dir")
 
 
 @pytest.fixture(scope="module")
