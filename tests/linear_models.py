@@ -38,3 +38,21 @@ def analytic_AB():
     A = np.block([[eye, DT * eye], [np.zeros((2, 2)), eye]])
     B = np.vstack([DT**2 * B_GAIN * eye, DT * B_GAIN * eye])
     return A, B
+
+
+def point_mass_goal_task(horizon: int, goal, episode_steps: int = 10):
+    """The point mass as a Task: quadratic cost to ``goal`` ``[4]``, success within 1 cm."""
+    import jax.numpy as jnp
+
+    import into_jax
+
+    goal = jnp.asarray(goal)
+    return into_jax.make_task(
+        POINT_MASS_XML,
+        running_cost=lambda x, u: jnp.sum((x - goal) ** 2) + 0.1 * jnp.sum(u**2),
+        terminal_cost=lambda x: 10 * jnp.sum((x - goal) ** 2),
+        success=lambda x: jnp.linalg.norm(x - goal) < 1e-2,
+        horizon=horizon,
+        episode_steps=episode_steps,
+        x0=jnp.zeros(4),
+    )

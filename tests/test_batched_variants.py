@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from fast_compile import fast_jit
-from linear_models import POINT_MASS_XML
+from linear_models import point_mass_goal_task
 
 import into_jax
 from benchmarks import cli, runner
@@ -201,15 +201,7 @@ U0 = 0.2 * jnp.ones((T, 2))
 
 
 def test_traced_covariance_equals_the_static_one():
-    task = into_jax.make_task(
-        POINT_MASS_XML,
-        running_cost=lambda x, u: jnp.sum((x - GOAL) ** 2) + 0.1 * jnp.sum(u**2),
-        terminal_cost=lambda x: 10 * jnp.sum((x - GOAL) ** 2),
-        success=lambda x: jnp.linalg.norm(x - GOAL) < 1e-2,
-        horizon=T,
-        episode_steps=10,
-        x0=jnp.zeros(4),
-    )
+    task = point_mass_goal_task(T, GOAL)
     key = jax.random.PRNGKey(7)
 
     def explain(covariance):

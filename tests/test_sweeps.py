@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from fast_compile import fast_jit
-from linear_models import POINT_MASS_XML
+from linear_models import point_mass_goal_task
 
 import into_jax
 from into_jax import sampler
@@ -23,15 +23,7 @@ BASE = dict(num_samples=8, lambda_=2.0, beta=0.5, k=0.7, noise_sigma=0.3)
 
 @pytest.fixture(scope="module")
 def task():
-    return into_jax.make_task(
-        POINT_MASS_XML,
-        running_cost=lambda x, u: jnp.sum((x - GOAL) ** 2) + 0.1 * jnp.sum(u**2),
-        terminal_cost=lambda x: 10 * jnp.sum((x - GOAL) ** 2),
-        success=lambda x: jnp.linalg.norm(x - GOAL) < 1e-2,
-        horizon=T,
-        episode_steps=10,
-        x0=jnp.zeros(4),
-    )
+    return point_mass_goal_task(T, GOAL)
 
 
 X = jnp.array([0.1, 0.0, 0.2, -0.1])
