@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from fast_compile import fast_jit
-from linear_models import POINT_MASS_XML
+from linear_models import point_mass_goal_task
 
 import into_jax
 from into_jax import sampler
@@ -19,16 +19,7 @@ SETTINGS = {
 
 @pytest.fixture(scope="module")
 def task():
-    goal = jnp.array([0.5, -0.3, 0.0, 0.0])
-    return into_jax.make_task(
-        POINT_MASS_XML,
-        running_cost=lambda x, u: jnp.sum((x - goal) ** 2) + 0.1 * jnp.sum(u**2),
-        terminal_cost=lambda x: 10 * jnp.sum((x - goal) ** 2),
-        success=lambda x: jnp.linalg.norm(x - goal) < 1e-2,
-        horizon=T,
-        episode_steps=10,
-        x0=jnp.zeros(4),
-    )
+    return point_mass_goal_task(T, [0.5, -0.3, 0.0, 0.0])
 
 
 @pytest.fixture(scope="module", params=list(SETTINGS))
