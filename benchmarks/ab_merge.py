@@ -5,10 +5,13 @@ line-search batch and takes the candidates' trajectories from iLQG; ``False`` is
 earlier sequence (line search, then the samples). Both are compiled in one process,
 then timed interleaved over rounds so that load drift hits them alike; the bare
 K-sample rollout of the same task is timed in the same rounds, for the issue's
-"InTO step / rollout" ratio.
+"InTO step / rollout" ratio. ``--line-search both`` adds iLQG's backtracking line
+search (:class:`into_jax.ilqg.ILQGParams`) beside the parallel one.
 
     python -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \\
         --out benchmarks/results/ab_merge_cpu_cartpole.json
+    python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \\
+        --line-search both --out benchmarks/results/ab_linesearch_cpu_cartpole.json
 """
 
 from __future__ import annotations
@@ -26,6 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--candidates", choices=("on", "off", "both"), default="both")
+    p.add_argument("--merged", choices=("on", "off", "both"), default="both")
+    p.add_argument(
+        "--line-search", choices=("parallel", "backtracking", "both"), default="parallel"
+    )
     p.add_argument("--out", help="JSON of the medians")
     args = p.parse_args(argv)
     if args.repeats < 1 or args.rounds < 1:
@@ -46,24 +53,32 @@ def main(argv: list[str] | None = None) -> int:
     x, key = task.x0, jax.random.PRNGKey(0)
     U = jnp.zeros((task.horizon, task.nu))
     variants = {}
-    flags = {"on": [True], "off": [False], "both": [False, True]}[args.candidates]
-    for cand in flags:
-        for merge in (False, True):
-            ctrl = into_jax.sampler_controller(
-                task,
-                num_samples=K,
-                lambda_=hp["lambda_"],
-                beta=hp["beta"],
-                k=hp["k"],
-                noise_sigma=hp["noise_sigma"],
-                candidates=cand,
-                merge_rollouts=merge,
-            )
-            fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[0])
-            name = f"InTO step, candidates={cand}, merged={merge}"
-            t0 = time.perf_counter()
-            variants[name] = fn.lower(U, x, key).compile()
-            print(f"{name}: compile {time.perf_counter() - t0:.1f} s", flush=True)
+    onoff = {"on": [True], "off": [False], "both": [False, True]}
+    searches = ["parallel", "backtracking"] if args.line_search == "both" else [args.line_search]
+    settings = [
+        (cand, merge, ls)
+        for cand in onoff[args.candidates]
+        for merge in onoff[args.merged]
+        for ls in searches
+    ]
+    for cand, merge, ls in settings:
+        ctrl = into_jax.sampler_controller(
+            task,
+            num_samples=K,
+            lambda_=hp["lambda_"],
+            beta=hp["beta"],
+            k=hp["k"],
+            noise_sigma=hp["noise_sigma"],
+            candidates=cand,
+            merge_rollouts=merge,
+            ilqg_kwargs={"line_search": ls},
+        )
+        fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[0])
+        name = f"InTO step, candidates={cand}, merged={merge}"
+        name += f", {ls}" if len(searches) > 1 else ""
+        t0 = time.perf_counter()
+        variants[name] = fn.lower(U, x, key).compile()
+        print(f"{name}: compile {time.perf_counter() - t0:.1f} s", flush=True)
     V = jnp.zeros((K, task.horizon, task.nu))
     roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost)
     variants[f"rollout of K = {K}"] = roll.lower(V, x).compile()

@@ -228,10 +228,18 @@ def method_pairs(parser, task_names, specs, task_over, method_over) -> list[Pair
     return pairs
 
 
+# Settings added after results were committed: at their default they are left out of
+# the recorded settings, so that the folders recorded before them keep their
+# fingerprints (and ``--resume`` on them still finds their pairs done). Set to any
+# value explicitly, they are recorded as usual.
+ADDED_LATER: dict[str, Any] = {"line_search": "parallel"}
+
+
 def method_defaults(method: str) -> dict[str, Any]:
     """The defaults a method's factory fills in for what ``methods.hyperparameters``
     leaves unset: its keyword defaults (e.g. InTO's ``k``, ``covariance``) and, for
-    the methods that run iLQG, :class:`into_jax.ilqg.ILQGParams`' defaults."""
+    the methods that run iLQG, :class:`into_jax.ilqg.ILQGParams`' defaults (less
+    :data:`ADDED_LATER`)."""
     from into_jax import methods
     from into_jax.ilqg import ILQGParams
 
@@ -240,6 +248,9 @@ def method_defaults(method: str) -> dict[str, Any]:
     out = {k: v for k, v in own.items() if k in valid}
     if all(k in valid for k in ILQGParams._fields):
         out.update(ILQGParams._field_defaults)
+    for key, default in ADDED_LATER.items():
+        if out.get(key, default) == default:
+            out.pop(key, None)
     return out
 
 

@@ -7,10 +7,14 @@ One iteration from the nominal ``(X, U)``:
    zeroed, reported, and ``mu`` is raised;
 2. backward pass (:mod:`into_jax.lqr`) inside a ``lax.while_loop`` that raises the
    Levenberg-Marquardt ``mu`` and retries until every ``Quu`` is positive definite;
-3. forward pass: every line-search step ``alpha_j`` at once (``vmap``), with
-   ``u_t = clip(U_t + alpha k_t + K_t (x_t - X_t))``; a step is accepted when the
-   actual reduction is at least ``z_min`` times the predicted one, and the
-   cheapest accepted step wins. Then ``mu`` decreases, else it increases.
+3. forward pass with ``u_t = clip(U_t + alpha k_t + K_t (x_t - X_t))``; a step is
+   accepted when the actual reduction is at least ``z_min`` times the predicted one.
+   ``line_search="parallel"`` (default) rolls out every ``alpha_j`` at once (``vmap``)
+   and the cheapest accepted step wins: one pass over the horizon, the shape a GPU
+   wants. ``"backtracking"`` is the authors' rule: the steps in order, one rollout
+   each, and the first accepted one wins; it stops there, so where ``alpha = 1`` is
+   accepted it costs one rollout instead of ``len(alphas)`` (the shape a CPU wants).
+   Then ``mu`` decreases, else it increases.
 
 ``mu`` follows Tassa's schedule: on increase ``dmu = max(dmu * f, f)``,
 ``mu = max(mu * dmu, mu_min)``; on decrease ``dmu = min(dmu / f, 1 / f)``,
@@ -27,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from into_jax import derivatives, lqr
-from into_jax.checks import check_int, check_positive
+from into_jax.checks import check_choice, check_int, check_positive
 from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.rollout import Trajectory, rollout, rollout_feedback
 from into_jax.task import Task
@@ -81,6 +85,20 @@ class ILQGResult(NamedTuple):
 
 
 class ILQGParams(NamedTuple):
+    """iLQG's hyperparameters (build them with :func:`make_params`, which checks them).
+
+    Attributes:
+      iterations: iLQG iterations per call (the authors: 1 per control step).
+      mu_init, mu_min, mu_max, mu_factor: the Levenberg-Marquardt schedule.
+      alphas: line-search steps, largest first (the authors' ``1.1^(-j^2)``).
+      tol: relative improvement below which iLQG has converged.
+      z_min: accept a step whose actual reduction is at least ``z_min`` times the
+        predicted one.
+      line_search: ``"parallel"`` (all steps in one batch, the cheapest accepted
+        wins) or ``"backtracking"`` (in order, the first accepted wins; the
+        authors' rule).
+    """
+
     iterations: int = 1
     mu_init: float = 1e-6
     mu_min: float = 1e-6
@@ -89,6 +107,10 @@ class ILQGParams(NamedTuple):
     alphas: tuple[float, ...] = DEFAULT_ALPHAS
     tol: float = 1e-7
     z_min: float = 0.0
+    line_search: str = "parallel"
+
+
+LINE_SEARCHES = ("parallel", "backtracking")
 
 
 def make_params(
@@ -101,6 +123,7 @@ def make_params(
     alphas: tuple[float, ...] = DEFAULT_ALPHAS,
     tol: float = 1e-7,
     z_min: float = 0.0,
+    line_search: str = "parallel",
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
@@ -115,6 +138,7 @@ def make_params(
         raise ValueError(f"alphas: must be a non-empty sequence of steps in (0, 1], got {alphas}")
     if not float(tol) >= 0:
         raise ValueError(f"tol: must be >= 0, got {tol!r}")
+    check_choice("line_search", line_search, LINE_SEARCHES)
     return ILQGParams(
         iterations=int(iterations),
         mu_init=float(mu_init),
@@ -124,6 +148,7 @@ def make_params(
         alphas=alphas,
         tol=float(tol),
         z_min=float(z_min),
+        line_search=line_search,
     )
 
 
@@ -190,7 +215,8 @@ def solve(
       params: hyperparameters from :func:`make_params`.
       extra: optional open-loop plans ``[M, T, nu]`` that do not depend on iLQG
         (e.g. a sampler's noisy samples). They are rolled out in the same ``vmap`` as
-        the line search, one batch of ``len(alphas) + M`` rollouts instead of two
+        the line search (with the first step under ``"backtracking"``), one batch of
+        ``len(alphas) + M`` (or ``1 + M``) rollouts instead of two
         sequential batches; their trajectories are ``result.extra``. (With
         ``iterations > 1`` every iteration rolls them out again; the last one is kept.)
 
@@ -277,39 +303,73 @@ def solve(
 
         _, mu, dmu, bp = jax.lax.while_loop(bp_cond, bp_body, (0, mu, dmu, zeros_bp))
 
-        # Forward pass: all line-search steps at once (and the extra plans, open loop,
-        # in the same batch: one sequential pass over the horizon instead of two).
-        if extra is None:
-            trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
-                task, x0, s.U, s.X, bp.K, bp.k, alphas
+        expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
+
+        def judge(trajs: Trajectory, expected_j: jax.Array):
+            """Costs and acceptance of forward-pass rollouts (a leading batch axis)."""
+            costs = _safe_cost(trajs.smooth_cost)
+            actual = s.cost - costs
+            finite = jnp.all(jnp.isfinite(trajs.X), axis=(-2, -1)) & jnp.all(
+                jnp.isfinite(trajs.U), axis=(-2, -1)
             )
-        else:
+            ratio_ok = jnp.where(expected_j > 0, actual >= params.z_min * expected_j, actual > 0)
+            ok = bp.success & finite & jnp.isfinite(costs) & ratio_ok & (actual > 0)
+            return costs, ok, finite
+
+        def forward(alpha_j: jax.Array, with_extra: bool) -> tuple[Trajectory, Trajectory | None]:
+            """Rollouts of the steps ``alpha_j [J]``, and of the extra plans (open loop,
+            zero gains) in the same batch: one sequential pass over the horizon."""
+            J = alpha_j.shape[0]
+            if not with_extra:
+                trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
+                    task, x0, s.U, s.X, bp.K, bp.k, alpha_j
+                )
+                return trajs, None
             M = extra.shape[0]
             both = jax.vmap(rollout_feedback, in_axes=(None, None, 0, 0, 0, 0, 0))(
                 task,
                 x0,
-                jnp.concatenate([jnp.broadcast_to(s.U, (n_alpha, T, nu)), extra]),
-                jnp.broadcast_to(s.X, (n_alpha + M, T + 1, nx)),
-                jnp.concatenate([jnp.broadcast_to(bp.K, (n_alpha, T, nu, nx)), zeros_K]),
-                jnp.concatenate([jnp.broadcast_to(bp.k, (n_alpha, T, nu)), zeros_k]),
-                jnp.concatenate([alphas, jnp.zeros((M,), dtype)]),
+                jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), extra]),
+                jnp.broadcast_to(s.X, (J + M, T + 1, nx)),
+                jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), zeros_K]),
+                jnp.concatenate([jnp.broadcast_to(bp.k, (J, T, nu)), zeros_k]),
+                jnp.concatenate([alpha_j, jnp.zeros((M,), dtype)]),
             )
-            trajs = jax.tree.map(lambda a: a[:n_alpha], both)
-            extra_trajs = jax.tree.map(lambda a: a[n_alpha:], both)
+            extra_trajs = jax.tree.map(lambda a: a[J:], both)
             chex.assert_shape(extra_trajs.U, extra.shape)
-        chex.assert_shape(trajs.X, (n_alpha, T + 1, nx))
-        costs = _safe_cost(trajs.smooth_cost)
-        expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
-        actual = s.cost - costs
-        finite_traj = jnp.all(jnp.isfinite(trajs.X), axis=(1, 2)) & jnp.all(
-            jnp.isfinite(trajs.U), axis=(1, 2)
-        )
-        ratio_ok = jnp.where(expected > 0, actual >= params.z_min * expected, actual > 0)
-        ok = bp.success & finite_traj & jnp.isfinite(costs) & ratio_ok & (actual > 0)
-        best = jnp.argmin(jnp.where(ok, costs, jnp.inf))
-        accepted = jnp.any(ok)
+            return jax.tree.map(lambda a: a[:J], both), extra_trajs
 
-        improvement = jnp.where(accepted, actual[best], 0.0)
+        if params.line_search == "parallel":
+            trajs, extra_trajs = forward(alphas, extra is not None)
+            chex.assert_shape(trajs.X, (n_alpha, T + 1, nx))
+            costs, ok, finite_traj = judge(trajs, expected)
+            best = jnp.argmin(jnp.where(ok, costs, jnp.inf))
+            accepted = jnp.any(ok)
+            chosen = jax.tree.map(lambda a: a[best], trajs)
+            cost_new, expected_new, all_finite = costs[best], expected[best], jnp.all(finite_traj)
+        else:
+            # Backtracking: alpha_0 (with the extra plans) first, then the next step
+            # only while none was accepted. No step can pass a failed backward pass.
+            first, extra_trajs = forward(alphas[:1], extra is not None)
+            costs0, ok0, fin0 = judge(first, expected[:1])
+            one = jax.tree.map(lambda a: a[0], first)
+
+            def bt_cond(c):
+                j, _, ok_c, _, _ = c
+                return ~ok_c & (j < n_alpha) & bp.success
+
+            def bt_body(c):
+                j, _, _, _, fin_c = c
+                traj_j = rollout_feedback(task, x0, s.U, s.X, bp.K, bp.k, alphas[j])
+                cost_j, ok_j, fin_j = judge(traj_j, expected[j])
+                return j + 1, traj_j, ok_j, cost_j, fin_c & fin_j
+
+            j, chosen, accepted, cost_new, all_finite = jax.lax.while_loop(
+                bt_cond, bt_body, (jnp.ones((), jnp.int32), one, ok0[0], costs0[0], fin0[0])
+            )
+            expected_new = expected[j - 1]
+
+        improvement = jnp.where(accepted, s.cost - cost_new, 0.0)
         converged = accepted & (improvement <= params.tol * jnp.abs(s.cost))
         # Nothing left to gain: the model predicts (almost) no reduction.
         flat = bp.success & (jnp.max(jnp.abs(expected)) <= params.tol * jnp.abs(s.cost))
@@ -319,20 +379,20 @@ def solve(
         mu_rej, dmu_rej = _increase(mu, dmu, params)
         bp_kept = jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s.bp)
         return _SolveState(
-            U=jnp.where(accepted, trajs.U[best], s.U),
-            X=jnp.where(accepted, trajs.X[best], s.X),
-            cost=jnp.where(accepted, costs[best], s.cost),
+            U=jnp.where(accepted, chosen.U, s.U),
+            X=jnp.where(accepted, chosen.X, s.X),
+            cost=jnp.where(accepted, cost_new, s.cost),
             mu=jnp.where(accepted, mu_acc, mu_rej),
             dmu=jnp.where(accepted, dmu_acc, dmu_rej),
             it=s.it + 1,
             done=converged | (~accepted & (mu_rej > params.mu_max)),
             converged=converged,
             accepted=s.accepted | accepted,
-            nonfinite=s.nonfinite | bad_derivs | ~jnp.all(finite_traj),
+            nonfinite=s.nonfinite | bad_derivs | ~all_finite,
             # Keep the last good pass for the sampler but record this pass's outcome.
             bp=bp_kept._replace(success=bp.success | s.bp.success),
-            expected_reduction=jnp.where(accepted, expected[best], s.expected_reduction),
-            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a[best], b), trajs, s.traj),
+            expected_reduction=jnp.where(accepted, expected_new, s.expected_reduction),
+            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a, b), chosen, s.traj),
             extra=None if extra is None else extra_trajs,
         )
 

@@ -434,3 +434,27 @@ def test_claim_verdicts_need_every_task_to_hold_outright():
     assert report._verdict(True, list(tasks_all), tasks_all) == report.HOLDS
     assert report._verdict(True, ["cartpole"], tasks_all) == report.PARTIAL
     assert report._verdict(False, ["cartpole"], tasks_all) == report.FAILS
+
+
+@pytest.mark.parametrize(
+    "folder",
+    ["table_cpu_cartpole20", "table_cpu_finger_full", "table_cpu_push_full"],
+)
+def test_committed_full_tables_keep_their_settings(folder):
+    # A setting added later (spec.ADDED_LATER, e.g. iLQG's line_search) must not change
+    # what the committed folders recorded, or `--resume` on them would redo every pair.
+    import tasks
+    from benchmarks import spec
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / folder
+    pairs = json.loads((root / "manifest.json").read_text())["pairs"]
+    assert pairs
+    built = {}  # building a task traces its functions: once per task config
+    for key, rec in pairs.items():
+        s = rec.get("settings", rec)
+        config = json.dumps([s["task"], s.get("task_overrides", {})], sort_keys=True)
+        if config not in built:
+            built[config] = tasks.get(s["task"], **s.get("task_overrides", {}))
+        task = built[config]
+        eff = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key

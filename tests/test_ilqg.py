@@ -133,3 +133,58 @@ def test_ilqg_guards_nan_warm_start_and_state(cartpole_solve):
 def test_ilqg_params_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ilqg.make_params(**kwargs)
+
+
+def _huber_task():
+    """The point mass with a pseudo-Huber cost: its Hessian underestimates the curvature
+    far from the goal, so the full Gauss-Newton step overshoots (ratio about 0.82)."""
+    return make_task(
+        POINT_MASS_XML,
+        running_cost=lambda x, u: (
+            3.0 * jnp.sum(jnp.sqrt(1 + x[:2] ** 2)) + 0.01 * jnp.sum(x**2) + 0.01 * jnp.sum(u**2)
+        ),
+        terminal_cost=lambda x: 3.0 * jnp.sum(jnp.sqrt(1 + x[:2] ** 2)),
+        success=lambda x: jnp.linalg.norm(x) < 1e-2,
+        horizon=10,
+        episode_steps=10,
+        x0=np.array([3.0, -2.0, 0.0, 0.0]),
+    )
+
+
+def test_backtracking_takes_the_first_accepted_step_x64():
+    from into_jax.rollout import rollout_batch
+
+    def solve(alphas, z_min, line_search, extra=None):
+        p = ilqg.make_params(
+            alphas=alphas, mu_init=0.0, mu_min=0.0, z_min=z_min, line_search=line_search
+        )
+        return fast_jit(lambda x, U, V: ilqg.solve(task, x, U, p, extra=V))(x0, U0, extra)
+
+    with jax.enable_x64(True):
+        task = _huber_task()
+        x0, U0 = jnp.asarray(task.x0, jnp.float64), jnp.zeros((10, 2))
+        V = 0.3 * jax.random.normal(jax.random.key(0), (2, 10, 2), jnp.float64)
+        # The reference: the step alpha = 0.5 alone (the rules agree on one step).
+        half = solve((0.5,), 0.9, "parallel")
+        # alpha = 1 fails z_min = 0.9, alpha = 0.5 passes: backtracking stops there,
+        # and the sampler's plans ride along in its first rollout batch.
+        bt = solve((1.0, 0.5, 0.25), 0.9, "backtracking", V)
+        open_loop = rollout_batch(task, x0, V)
+        # Steps out of order: at z_min = 0.5 both pass; the first (0.5) wins under
+        # backtracking, the cheaper (1.0) in parallel.
+        first = solve((0.5, 1.0), 0.5, "backtracking")
+        cheapest = solve((0.5, 1.0), 0.5, "parallel")
+    assert bool(half.accepted) and bool(bt.accepted)
+    # Equal to the half step, so the full step (cheaper where accepted) was rejected.
+    for field in ("U", "X", "cost", "expected_reduction", "mu", "K", "k"):
+        np.testing.assert_allclose(
+            np.asarray(getattr(bt, field)), np.asarray(getattr(half, field)), rtol=1e-12, atol=0
+        )
+    np.testing.assert_allclose(np.asarray(bt.extra.X), np.asarray(open_loop.X), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(first.U), np.asarray(half.U), rtol=1e-12, atol=0)
+    assert float(cheapest.cost) < float(first.cost)
+
+
+def test_line_search_validation():
+    with pytest.raises(ValueError, match="line_search"):
+        ilqg.make_params(line_search="armijo")
