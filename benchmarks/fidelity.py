@@ -4,7 +4,7 @@ Every row of a grid is one setting of the combined sampler: the temperature
 ``lambda_``, the noise ``noise_sigma`` (a scalar variance), ``k``, ``beta``, where it
 samples (``around_ilqg``) and whether the zero-noise candidates (the shifted
 previous plan and ``u_iLQG``) are among the ``K`` samples. These are traced inputs of
-:func:`into_jax.into.sampler_controller`, so all rows of a group (rows with fixed
+:func:`into_jax.sampling.sampler_controller`, so all rows of a group (rows with fixed
 ``lambda`` in one, ESS-targeted rows in the other) and all seeds run as ONE compiled
 program: a ``vmap`` over rows of a ``vmap`` over seeds of the closed-loop episode.
 MPPI and the naive combination are rows of the same program: ``k = 0`` around the

@@ -20,7 +20,7 @@ agree on everything static (task and its config, episode steps, seeds, ``num_sam
 iLQG's settings, every hyperparameter that is not a traced input) into one group;
 :func:`run_group` runs a group as ONE compiled program, a ``vmap`` over the variants
 of the seeds' episodes, with the hyperparameters that differ within the group as
-traced inputs of :func:`into_jax.into.sampler_controller` (as
+traced inputs of :func:`into_jax.sampling.sampler_controller` (as
 :mod:`benchmarks.fidelity` does). Each pair still gets its own part file and records.
 
 :class:`Watchdog` (``RunOptions.watchdog_minutes``) is a thread that reports a pair
@@ -259,7 +259,7 @@ def episode_records(
 # --------------------------------------------------------------------------------------
 # Variants in one program
 # --------------------------------------------------------------------------------------
-# The hyperparameters each method's factory passes to into_jax.into.sampler_controller
+# The hyperparameters each method's factory passes to into_jax.sampling.sampler_controller
 # as traced inputs (one compiled program serves every value). into-adaptive is not
 # here: its k_max is compared with k_min in Python.
 TRACEABLE: dict[str, frozenset[str]] = {

@@ -11,7 +11,9 @@ Public API::
 Names: ``into_jax.into``, ``mppi``, ``naive``, ``ps``, ``cem``, ``gradshoot`` and
 ``into_adaptive`` are the controller factories (functions: ``into_jax.into(task, ...)``
 is a documented call); their modules stay importable (``from into_jax.into import
-sampler_controller``). Every other name is a module, ``into_jax.ilqg`` included
+into``). The sampling machinery four of them share is the module ``into_jax.sampling``
+(``sampler_controller``, ``SamplerInfo``, ``StepSamples``). Every other name is a
+module, ``into_jax.ilqg`` included
 (``ilqg.solve``, ``ilqg.make_params``; its factory is ``ilqg_controller``). One rule
 for all would break documented calls; ``docs/DESIGN.md`` says which.
 """
@@ -34,6 +36,7 @@ from into_jax import (
     render,
     rollout,
     sampler,
+    sampling,
     sharding,
     temperature,
     weights,
@@ -46,7 +49,7 @@ from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
 from into_jax.inspection import Reweighted, StepSamples, inspect_step, reweight
-from into_jax.into import SamplerInfo, into, sampler_controller
+from into_jax.into import into
 from into_jax.methods import hyperparameters, make_controller
 from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
@@ -55,6 +58,7 @@ from into_jax.naive import naive
 from into_jax.ps import ps
 from into_jax.render import render_frames
 from into_jax.rollout import Trajectory
+from into_jax.sampling import SamplerInfo, sampler_controller
 from into_jax.sharding import run_episodes_sharded
 from into_jax.task import Task, make_task
 
@@ -102,6 +106,7 @@ __all__ = [
     "run_episodes_sharded",
     "sampler",
     "sampler_controller",
+    "sampling",
     "seed_inputs",
     "sharding",
     "shift_plan",

@@ -37,7 +37,7 @@ class Controller(NamedTuple):
 
     ``explain(state, x, key)``, where a controller has one (the sampling
     controllers), computes the same step and returns everything on the way
-    (:class:`into_jax.into.StepSamples`): ``step`` is a view of it.
+    (:class:`into_jax.sampling.StepSamples`): ``step`` is a view of it.
 
     ``info`` is the step's diagnostics, a NamedTuple of the controller's module
     (``ILQGInfo``, ``SamplerInfo``, ``PSInfo``, ``CEMInfo``, ``GradShootInfo``).

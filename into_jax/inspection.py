@@ -26,7 +26,7 @@ import jax.numpy as jnp
 
 from into_jax import methods, sampler
 from into_jax.controller import PlanState
-from into_jax.into import StepSamples
+from into_jax.sampling import StepSamples
 from into_jax.task import Task
 
 __all__ = ["Reweighted", "StepSamples", "inspect_step", "reweight"]

@@ -1,7 +1,7 @@
 """The agreement rule: InTO's mixing ``k`` and scale ``beta`` from the step's costs.
 
 A leaf: it imports nothing of the package. The rule, and why it is this rule, are in
-the docstring of :mod:`into_jax.adaptive`; :func:`into_jax.into.sampler_controller`
+the docstring of :mod:`into_jax.adaptive`; :func:`into_jax.sampling.sampler_controller`
 applies it under ``mixing="agreement"``.
 """
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from into_jax.controller import Controller
-from into_jax.into import sampler_controller
+from into_jax.sampling import sampler_controller
 from into_jax.task import Task
 
 
@@ -33,7 +33,7 @@ def mppi(
       ess_target: if set, in ``(0, 1]``: ``lambda`` is chosen each step so that the
         weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
       candidates: beyond the paper: the first sample is the shifted previous plan
-        itself (zero noise); see :func:`into_jax.into.sampler_controller`.
+        itself (zero noise); see :func:`into_jax.sampling.sampler_controller`.
     """
     return sampler_controller(
         task,

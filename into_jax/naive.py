@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from into_jax.controller import Controller
-from into_jax.into import sampler_controller
+from into_jax.sampling import sampler_controller
 from into_jax.task import Task
 
 
@@ -31,7 +31,7 @@ def naive(
       lambda_: MPPI temperature ``> 0``.
       noise_sigma: sampling covariance.
       candidates: beyond the paper: the first two samples are the shifted previous
-        plan and ``u_iLQG`` (zero noise); see :func:`into_jax.into.sampler_controller`.
+        plan and ``u_iLQG`` (zero noise); see :func:`into_jax.sampling.sampler_controller`.
       **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
     """
     return sampler_controller(

@@ -11,8 +11,8 @@ import tasks
 from into_jax.cem import CEMInfo
 from into_jax.gradshoot import GradShootInfo
 from into_jax.ilqg import ILQGInfo
-from into_jax.into import SamplerInfo
 from into_jax.ps import PSInfo
+from into_jax.sampling import SamplerInfo
 
 
 @pytest.fixture(scope="module")
