@@ -93,9 +93,12 @@ ends in ``~<hash>`` of the full key (the records inside carry the label).
 
 ``--set`` takes ``method.key=value`` (a controller hyperparameter, e.g.
 ``into.lambda_=0.2``) or ``task.key=value`` (a task override, e.g.
-``task.horizon=10``); values are JSON (``json.loads``; strings need quotes:
-``--set 'into.covariance="schur"'``). Settings are checked by building every task
-and controller before anything runs; a bad one exits with status 2.
+``task.horizon=10``). Its values and those of method labels ``name[key=value,...]``
+follow one rule (:func:`benchmarks.spec.parse_value`): JSON (``0.2``, ``true``,
+``[0.1,0.2]``, ``"schur"``), or else a bare word taken as a string (``schur``), so
+``--set into.covariance=schur`` and ``--set 'into.covariance="schur"'`` are the same;
+anything else exits with status 2 naming the item. Settings are checked by building
+every task and controller before anything runs; a bad one exits with status 2.
 
 Code layout (no import circles; each imports only those before it):
 :mod:`benchmarks.spec` (method labels, ``--set``, the run spec and its fingerprint,
@@ -263,7 +266,7 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         "--set",
         action="append",
         metavar="KEY=VALUE",
-        help="method.key=JSON or task.key=JSON override (repeatable)",
+        help="method.key=VALUE or task.key=VALUE override (repeatable; VALUE: see below)",
     )
     p.add_argument("--resume", action="store_true", help="skip (task, method) pairs done in DIR")
     p.add_argument("--overwrite", action="store_true", help="delete earlier results in DIR")
@@ -297,13 +300,30 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
     )
 
 
+VALUES_EPILOG = """\
+values of --set KEY=VALUE and of method labels NAME[key=value,...] (one rule):
+  JSON                 0.2  1e-3  true  null  [0.1,0.2]  "schur"
+  else a bare word     schur  authors  (a string: letters, digits, _ - .)
+  anything else        an error naming the item (Python's True/False/None too)
+examples:
+  --set into.lambda_=0.2 --set into.covariance=schur --set 'task.Q=[2,2,0,0]'
+  --methods 'into,into[k=0.5,covariance=schur],mppi[candidates=true]'
+"""
+# The help formatting of the subcommands that take --set or method labels.
+_WITH_VALUES = dict(epilog=VALUES_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="into-bench", description="InTO benchmarks: the paper's Table I on MJX."
+        prog="into-bench",
+        description="InTO benchmarks: the paper's Table I on MJX.",
+        **_WITH_VALUES,
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("quick", help="cartpole, all four methods, a few seeds, on the CPU")
+    p = sub.add_parser(
+        "quick", help="cartpole, all four methods, a few seeds, on the CPU", **_WITH_VALUES
+    )
     p.add_argument("--out", default=os.path.join("out", "quick"))
     p.add_argument("--tasks", default="cartpole")
     _common_run_args(p, seeds_default=3)
@@ -313,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     # fresh folder each time.
     p.set_defaults(episode_steps=700, step_timing_calls=0, overwrite=True)
 
-    p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR")
+    p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR", **_WITH_VALUES)
     p.add_argument("--tasks", required=True, help="T1,T2 or all")
     p.add_argument(
         "--methods",
@@ -324,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     _common_run_args(p, seeds_default=None)
 
-    p = sub.add_parser("ablate", help="InTO variants on one task (same table)")
+    p = sub.add_parser("ablate", help="InTO variants on one task (same table)", **_WITH_VALUES)
     p.add_argument("--task", required=True)
     p.add_argument("--out", required=True)
     _common_run_args(p, seeds_default=None)
@@ -340,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--out", help="folder for the PNGs (default DIR/plots)")
 
-    p = sub.add_parser("video", help="render one closed-loop episode to MP4")
+    p = sub.add_parser("video", help="render one closed-loop episode to MP4", **_WITH_VALUES)
     p.add_argument("--task", required=True)
     p.add_argument("--method", required=True)
     p.add_argument("--seed", type=nonneg_int, default=0)
@@ -351,7 +371,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=positive_int, default=320)
     p.add_argument("--height", type=positive_int, default=240)
     p.add_argument("--camera", help="camera name or id (default: free camera)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="method.key= or task.key=VALUE (see below)",
+    )
     return parser
 
 

@@ -6,11 +6,19 @@ Layering (no import circles): :mod:`benchmarks.spec` <- :mod:`benchmarks.store` 
 other three; it reads only the task and method registries (lazily, inside
 functions, so that importing it does not import JAX).
 
-Two syntaxes are parsed here:
+Two syntaxes are parsed here, with one rule for their values (:func:`parse_value`):
 
-* ``--set scope.key=JSON`` (:func:`parse_sets`): ``scope`` is ``task`` or a method;
-* method labels ``name[k=v,...]`` (:func:`parse_method_spec`), values JSON or a bare
-  identifier (a string); a bare item without ``=`` names a preset (``into[paper]``).
+* ``--set scope.key=VALUE`` (:func:`parse_sets`): ``scope`` is ``task`` or a method;
+* method labels ``name[key=VALUE,...]`` (:func:`parse_method_spec`); a bare item
+  without ``=`` names a preset (``into[paper]``).
+
+The rule (:data:`VALUE_RULE`): a value is JSON (``0.2``, ``1e-3``, ``true``, ``null``,
+``[0.1, 0.2]``, ``"schur"``); where it is not valid JSON but a bare word (a letter or
+``_`` first, then letters, digits, ``_``, ``-``, ``.``), it is that word as a string
+(``schur``, ``authors``). Anything else is an error naming the item, and so are
+Python's ``True``, ``False`` and ``None`` (JSON writes ``true``, ``false``, ``null``).
+So ``--set into.covariance=schur``, ``--set 'into.covariance="schur"'`` and
+``into[covariance=schur]`` all give the string ``"schur"``.
 
 A :class:`Pair` is one (task, method variant); :func:`pair_settings` is what the
 manifest records for it, and :func:`fingerprint` of those settings is what a
@@ -81,8 +89,44 @@ def part_stem(key: str) -> str:
 
 
 # --------------------------------------------------------------------------------------
-# Parsing: lists, --set, method labels
+# Parsing: values, lists, --set, method labels
 # --------------------------------------------------------------------------------------
+VALUE_RULE = (
+    'values are JSON (0.2, 1e-3, true, null, [0.1,0.2], "schur") or a bare word taken as '
+    "a string (schur, authors)"
+)
+_BARE_WORD = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
+_PYTHON_WORDS = {"True": "true", "False": "false", "None": "null"}
+
+
+def parse_value(raw: str) -> Any:
+    """One ``--set`` or method-label value: JSON, else a bare word as a string.
+
+    Raises:
+      ValueError: ``raw`` is neither JSON nor a bare word, or is Python's ``True``,
+        ``False`` or ``None`` (whose JSON spelling is ``true``, ``false``, ``null``).
+
+    Examples:
+      >>> parse_value("0.2"), parse_value("true"), parse_value("[1, 2]")
+      (0.2, True, [1, 2])
+      >>> parse_value("schur"), parse_value('"schur"'), parse_value("a-b.c")
+      ('schur', 'schur', 'a-b.c')
+      >>> parse_value("1 2")
+      Traceback (most recent call last):
+      ...
+      ValueError: '1 2' is neither JSON nor a bare word; values are JSON (0.2, ...
+    """
+    raw = raw.strip()
+    if raw in _PYTHON_WORDS:
+        raise ValueError(f"{raw!r} is Python; write JSON's {_PYTHON_WORDS[raw]}")
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError:
+        if _BARE_WORD.match(raw):
+            return raw
+        raise ValueError(f"{raw!r} is neither JSON nor a bare word; {VALUE_RULE}") from None
+
+
 def parse_list(
     parser: argparse.ArgumentParser,
     value: str,
@@ -111,7 +155,10 @@ def parse_list(
 def parse_sets(
     parser: argparse.ArgumentParser, items: Sequence[str] | None, method_names: Sequence[str]
 ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """``["into.lambda_=0.2", "task.horizon=10"]`` -> (task overrides, method overrides)."""
+    """``["into.lambda_=0.2", "task.costs=authors"]`` -> (task overrides, method overrides).
+
+    Values follow :func:`parse_value`; a bad one exits 2 naming the item.
+    """
     task_over: dict[str, Any] = {}
     method_over: dict[str, dict[str, Any]] = {}
     for item in items or ():
@@ -125,12 +172,9 @@ def parse_sets(
                 f"{', '.join(method_names)}"
             )
         try:
-            value = json.loads(raw)
-        except json.JSONDecodeError as err:
-            parser.error(
-                f"--set {item!r}: value {raw!r} is not JSON ({err.msg}); numbers as 0.2, "
-                "booleans as true/false, strings quoted: --set 'into.covariance=\"schur\"'"
-            )
+            value = parse_value(raw)
+        except ValueError as err:
+            parser.error(f"--set {item!r}: value {err}")
         (task_over if scope == "task" else method_over.setdefault(scope, {}))[key] = value
     return task_over, method_over
 
@@ -155,8 +199,9 @@ _BARE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dict[str, Any]]:
     """``"into[k=0.5,covariance=schur]"`` -> ``("into", {"k": 0.5, "covariance": "schur"})``.
 
-    Values are JSON (``json.loads``); a bare identifier (``schur``) is taken as a string.
-    A bare item without ``=`` names a preset: ``into[paper]`` -> ``{"preset": "paper"}``.
+    Values follow :func:`parse_value` (JSON, or a bare word as a string; a bad one exits
+    2 naming the item). A bare item without ``=`` names a preset: ``into[paper]`` ->
+    ``{"preset": "paper"}``.
     """
     m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
     if not m:
@@ -181,13 +226,10 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
             continue
         if not sep or not key:
             parser.error(f"--methods {spec!r}: expected key=value, got {item!r}")
-        raw = raw.strip()
         try:
-            overrides[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            if not _BARE.match(raw):
-                parser.error(f"--methods {spec!r}: value {raw!r} of {key} is not JSON")
-            overrides[key] = raw
+            overrides[key] = parse_value(raw)
+        except ValueError as err:
+            parser.error(f"--methods {spec!r}: value of {key}: {err}")
     return name, overrides
 
 

@@ -181,9 +181,26 @@ def test_deterministic(base_run, tmp_path, monkeypatch, capsys):
                 "--seeds",
                 "1",
                 "--set",
+                "mppi.lambda_=0.2)",
+            ],
+            "'mppi.lambda_=0.2)': value '0.2)' is neither JSON nor a bare word",
+        ),
+        (  # a bare word is a string, which the factory refuses (naming the key)
+            [
+                "--tasks",
+                "cartpole",
+                "--methods",
+                "mppi",
+                "--seeds",
+                "1",
+                "--set",
                 "mppi.lambda_=abc",
             ],
-            "not JSON",
+            "lambda_",
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi[candidates=True]", "--seeds", "1"],
+            "value of candidates: 'True' is Python; write JSON's true",
         ),
         (["--tasks", "cartpole", "--methods", "into", "--seeds", "1", "--set", "into.k=2"], "k:"),
         (
@@ -243,6 +260,45 @@ def test_set_is_json_not_eval():
         "into",
         {"preset": "paper", "k": 0.5},
     )
+
+
+@pytest.mark.parametrize(
+    "raw, value",
+    [
+        ("schur", "schur"),
+        ('"schur"', "schur"),
+        ("a-b.c_1", "a-b.c_1"),
+        ("0.2", 0.2),
+        ("1e-3", 1e-3),
+        ("-3", -3),
+        ("true", True),
+        ("false", False),
+        ("null", None),
+        ("[0.1,0.2]", [0.1, 0.2]),
+        ('["a", 1]', ["a", 1]),
+    ],
+)
+def test_one_value_rule_for_set_and_method_labels(raw, value):
+    parser = cli.build_parser()
+    _, over = cli.parse_sets(parser, [f"into.covariance={raw}"], ["into"])
+    assert over == {"into": {"covariance": value}}
+    assert cli.parse_method_spec(parser, f"into[covariance={raw}]", ["into"]) == (
+        "into",
+        {"covariance": value},
+    )
+
+
+@pytest.mark.parametrize("raw", ["0.2)", "a b", "1.2.3", "'schur'", "True", "None", "[1,"])
+def test_a_bad_value_exits_2_naming_the_item(raw, capsys):
+    parser = cli.build_parser()
+    with pytest.raises(SystemExit) as e:
+        cli.parse_sets(parser, [f"into.k={raw}"], ["into"])
+    assert e.value.code == 2
+    assert f"--set 'into.k={raw}'" in capsys.readouterr().err.replace('"', "'")
+    with pytest.raises(SystemExit) as e:
+        cli.parse_method_spec(parser, f"into[k={raw}]", ["into"])
+    assert e.value.code == 2
+    assert "value of k" in capsys.readouterr().err
 
 
 def test_into_paper_preset_is_the_papers_settings_exactly():
