@@ -319,6 +319,7 @@ def plot(rows: list[dict], folder) -> list[Path]:
 
 def main(argv=None):
     import tasks
+    from into_jax import methods
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="cartpole")
@@ -414,7 +415,7 @@ def main(argv=None):
                 if a.out:
                     _write(a.out, meta, rows)
         for m in [m for m in a.methods.split(",") if m]:
-            K = task.defaults.get(m, {}).get("num_samples", 0)
+            K = methods.task_settings(task, m).get("num_samples", 0)
             measure(
                 dict(task=name, what=f"mpc step: {m}", K=K, T=T, paper_s=paper_step_time(name, m)),
                 method_step,
@@ -423,7 +424,7 @@ def main(argv=None):
                 a.repeats,
             )
         for m in [m for m in a.episode_methods.split(",") if m]:
-            K = task.defaults.get(m, {}).get("num_samples", 0)
+            K = methods.task_settings(task, m).get("num_samples", 0)
             for S in _ints(a.seeds):
                 measure(
                     dict(

@@ -298,7 +298,15 @@ def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
     import tasks as task_registry
     from into_jax import methods
 
-    config = {**task_registry.default_config(pair.task), **pair.task_overrides}
+    # The settings table's rows of the task are recorded as "defaults", where the task
+    # configs held them before tasks/settings.py (so fingerprints stay the same); a
+    # task override "defaults" replaces them, as it did then.
+    rows = {m: s for (t, m), s in methods.SETTINGS.items() if t == pair.task}
+    config = {
+        "defaults": rows,
+        **task_registry.default_config(pair.task),
+        **pair.task_overrides,
+    }
     return to_jsonable(
         dict(
             task=pair.task,

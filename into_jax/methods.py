@@ -4,17 +4,23 @@ The one list of methods is :data:`METHODS`, filled by :func:`register_method` (t
 built-in eight below; a user's own method registers the same way and is then known to
 ``make_controller``, ``hyperparameters`` and the CLI's ``--methods``).
 
-A task's ``defaults[method]`` supply the paper's hyperparameters; keyword
-overrides win. :data:`PAPER_METHODS` are the paper's four (Table I); the rest are
-beyond the paper: ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``,
-:mod:`into_jax.adaptive`), ``ps`` (predictive sampling), ``cem`` and ``gradshoot``
-(first-order shooting with optax).
+The per-(task, method) settings table :data:`SETTINGS` supplies the paper's
+hyperparameters (the ``"paper"`` preset's base): it is filled by
+:func:`register_settings`, for the bundled tasks by the ``tasks`` package
+(``tasks/settings.py``; this library never imports ``tasks``). A task's own
+``Task.defaults[method]``, where it has one, replaces the table's entry for that task
+(:func:`task_settings`); keyword overrides win over both.
+
+:data:`PAPER_METHODS` are the paper's four (Table I); the rest are beyond the paper:
+``into-adaptive`` (InTO with automatic ``lambda`` and ``k``, :mod:`into_jax.adaptive`),
+``ps`` (predictive sampling), ``cem`` and ``gradshoot`` (first-order shooting with
+optax).
 """
 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from into_jax.adaptive import into_adaptive
@@ -95,7 +101,52 @@ def paper_methods() -> tuple[str, ...]:
     return tuple(_PAPER)
 
 
-# Presets: "paper" is the task's table of the paper's settings (``task.defaults``);
+# The per-(task, method) table of the paper's settings: (task name, method) -> settings.
+# Filled by register_settings (the tasks package registers the bundled tasks' rows).
+SETTINGS: dict[tuple[str, str], dict[str, Any]] = {}
+
+
+def register_settings(task_name: str, method: str, settings: Mapping[str, Any]) -> None:
+    """Records the settings of ``method`` on the task named ``task_name``.
+
+    They are the ``"paper"`` preset's base for every :class:`~into_jax.task.Task` of
+    that name (:func:`task_settings`); registering a row again replaces it.
+
+    Args:
+      task_name: the task's ``name`` (``Task.name``).
+      method: a registered method (:func:`names`).
+      settings: ``{hyperparameter: value}``, copied.
+
+    Examples:
+      >>> from into_jax import methods
+      >>> methods.register_settings("my_arm", "mppi", {"num_samples": 64, "lambda_": 0.5})
+      >>> methods.SETTINGS["my_arm", "mppi"]
+      {'num_samples': 64, 'lambda_': 0.5}
+      >>> del methods.SETTINGS["my_arm", "mppi"]
+    """
+    if not isinstance(task_name, str) or not task_name:
+        raise ValueError(f"task_name: expected a non-empty string, got {task_name!r}")
+    _check_method(method)
+    if not isinstance(settings, Mapping):
+        raise TypeError(f"settings: expected a mapping, got {type(settings).__name__}")
+    SETTINGS[task_name, method] = dict(settings)
+
+
+def task_settings(task: Task, method: str) -> dict[str, Any]:
+    """The base settings of ``method`` on ``task``, before presets and overrides.
+
+    ``task.defaults[method]`` where the task has its own entry (a per-task override,
+    for tasks built with ``make_task(..., defaults=...)``), else the table's row
+    ``SETTINGS[task.name, method]`` (:func:`register_settings`), else ``{}`` (the
+    factory's own defaults). A fresh dict.
+    """
+    _check_method(method)
+    if method in task.defaults:
+        return dict(task.defaults[method])
+    return dict(SETTINGS.get((task.name, method), {}))
+
+
+# Presets: "paper" is the task's row of the paper's settings (:func:`task_settings`);
 # "recommended" overlays, for the methods that have one, the settings measured to work
 # beyond the paper (benchmarks/FIDELITY.md). A method without a recommendation has
 # only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
@@ -145,10 +196,11 @@ def hyperparameters(
 ) -> dict[str, Any]:
     """The settings ``make_controller(method, task, preset=..., **overrides)`` uses.
 
-    ``preset="paper"``: the task's table of the paper's settings (with the paper's
-    value of each key a recommendation sets, :data:`PAPER_VALUES`); ``"recommended"``:
-    those with the method's recommended overlay (:data:`RECOMMENDED`); ``None``: the
-    method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides win over both.
+    ``preset="paper"``: the task's row of the paper's settings (:func:`task_settings`;
+    with the paper's value of each key a recommendation sets, :data:`PAPER_VALUES`);
+    ``"recommended"``: those with the method's recommended overlay (:data:`RECOMMENDED`);
+    ``None``: the method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides
+    win over both.
 
     Examples:
       Building the task loads its model (about a second); nothing is compiled.
@@ -173,7 +225,7 @@ def hyperparameters(
             f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
         )
     overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
-    return {**task.defaults.get(method, {}), **overlay, **overrides}
+    return {**task_settings(task, method), **overlay, **overrides}
 
 
 def make_controller(
@@ -183,7 +235,7 @@ def make_controller(
 
     Args:
       method: a registered name (:func:`names`).
-      task: the task; its ``defaults[method]`` are the paper's settings.
+      task: the task; :func:`task_settings` gives the paper's settings on it.
       preset: ``"paper"`` or ``"recommended"`` (see :func:`hyperparameters`);
         ``None`` picks the method's default.
       **overrides: hyperparameters that replace the preset's.

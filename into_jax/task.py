@@ -181,7 +181,10 @@ class Task:
       success_hold_steps: ``success`` must hold this many consecutive steps.
       failure: ``failure(x, features) -> bool``; once true in an episode, the episode
         cannot succeed (e.g. touching an obstacle). Default: never.
-      defaults: per-method hyperparameters, ``{"into": {...}, "mppi": {...}, ...}``.
+      defaults: per-method hyperparameters of this task, ``{"into": {...}, ...}``: each
+        method named replaces that method's row of the settings table
+        (:data:`into_jax.methods.SETTINGS`, looked up by ``name``; the bundled tasks'
+        rows are ``tasks/settings.py``); methods not named keep the table's row.
       costs: which cost set the task's costs implement, for reports (the bundled
         tasks: ``"paper"``, ``"authors"``, or ``"<set>+custom Q,..."``; default
         ``"custom"``).

@@ -1,7 +1,8 @@
 """Task registry: ``tasks.names()`` and ``tasks.get(name, **overrides)``.
 
 One module per task with its MJCF beside it; each has ``default_config()`` and
-``make(**overrides)``.
+``make(**overrides)``. The methods' settings on each task are one table,
+:mod:`tasks.settings`, registered into :data:`into_jax.methods.SETTINGS` on import.
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ import importlib
 from typing import Any
 
 from into_jax.task import Task
+from tasks import settings
+
+settings.register()  # the (task, method) rows of the paper's settings
 
 _REGISTRY = {
     "cartpole": "tasks.cartpole",
@@ -45,8 +49,8 @@ def default_config(name: str) -> dict[str, Any]:
       >>> config = tasks.default_config("cartpole")
       >>> config["horizon"], config["episode_steps"]
       (75, 1500)
-      >>> sorted(config["defaults"]["mppi"])
-      ['lambda_', 'noise_sigma', 'num_samples']
+      >>> "defaults" in config  # the methods' settings are tasks.settings' table
+      False
     """
     if name not in _REGISTRY:
         raise ValueError(f"task: unknown task {name!r}; known tasks: {', '.join(_REGISTRY)}")

@@ -58,19 +58,6 @@ def default_config() -> dict[str, Any]:
         Q=None,  # None: from the cost set; else a diagonal [4] or a 4x4 matrix
         Q_T=None,
         R=None,  # None, a scalar, [1] or 1x1
-        defaults={
-            "into": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
-            "mppi": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
-            "naive": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
-            "ilqg": dict(),
-            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
-            # lambda or k: those are automatic, the same settings on every task);
-            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
-            "into-adaptive": dict(num_samples=3, beta=1e-3),
-            "ps": dict(num_samples=3, noise_sigma=0.25),
-            "cem": dict(num_samples=3, num_elites=1, noise_sigma=0.25),
-            "gradshoot": dict(),
-        },
     )
 
 

@@ -92,19 +92,6 @@ def default_config() -> dict[str, Any]:
         Q=None,  # None: from the cost set; else a diagonal [6] or a 6x6 matrix
         Q_T=None,
         R=None,  # None, a scalar, [2] or 2x2
-        defaults={
-            "into": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
-            "mppi": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
-            "naive": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
-            "ilqg": dict(),
-            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
-            # lambda or k: those are automatic, the same settings on every task);
-            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
-            "into-adaptive": dict(num_samples=10, beta=0.25),
-            "ps": dict(num_samples=30, noise_sigma=0.25),
-            "cem": dict(num_samples=30, num_elites=3, noise_sigma=0.25),
-            "gradshoot": dict(),
-        },
     )
 
 

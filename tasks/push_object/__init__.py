@@ -100,19 +100,6 @@ def default_config() -> dict[str, Any]:
         Q=None,  # None: from the cost set; else a diagonal [10] or a 10x10 matrix
         Q_T=None,
         R=None,  # None, a scalar, [3] or 3x3
-        defaults={
-            "into": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
-            "mppi": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
-            "naive": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
-            "ilqg": dict(),
-            # Beyond the paper. into-adaptive: the paper's InTO K and beta only (no
-            # lambda or k: those are automatic, the same settings on every task);
-            # ps and cem: samplers, at MPPI's sample count (the sampling-only budget).
-            "into-adaptive": dict(num_samples=50, beta=1.0),
-            "ps": dict(num_samples=80, noise_sigma=0.25),
-            "cem": dict(num_samples=80, num_elites=8, noise_sigma=0.25),
-            "gradshoot": dict(),
-        },
     )
 
 
