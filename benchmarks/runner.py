@@ -369,8 +369,8 @@ def run_group(
     base = methods.hyperparameters(first.method, task, **first.overrides)
     factory = methods.METHODS[first.method]
 
-    def controller_of(hp):
-        return factory(task, **{**base, **hp})
+    def controller_of(hp):  # flat iLQG keys become the factory's ilqg=ILQGParams(...)
+        return factory(task, **methods.factory_arguments(first.method, {**base, **hp}))
 
     num_steps = task.episode_steps
     x0s, keys = mpc.seed_inputs(task, list(seeds))

@@ -53,6 +53,7 @@ from typing import Any
 from into_jax.checks import check_beta_max_factor as check_beta_max_factor
 from into_jax.checks import check_unit as check_unit
 from into_jax.controller import Controller
+from into_jax.ilqg import ILQGParams
 from into_jax.mixing import MixingInfo as MixingInfo
 from into_jax.mixing import agreement_mixing as agreement_mixing
 from into_jax.sampling import sampler_controller
@@ -72,7 +73,7 @@ def into_adaptive(
     noise_sigma: Any = 0.25,
     sample_around: str = "previous",
     covariance: str = "quu",
-    **ilqg_kwargs: Any,
+    ilqg: ILQGParams | None = None,
 ) -> Controller:
     """InTO with an ESS-targeted ``lambda`` and the agreement rule for ``k``, ``beta``.
 
@@ -85,7 +86,8 @@ def into_adaptive(
       adapt_beta: widen ``beta`` with the disagreement (module docstring).
       beta_max_factor: bound of ``beta / beta_0``, ``>= 1``.
       noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
-      **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
+      ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
+        :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
     return sampler_controller(
         task,
@@ -102,5 +104,5 @@ def into_adaptive(
         beta=beta,
         sample_around=sample_around,
         covariance=covariance,
-        ilqg_kwargs=ilqg_kwargs,
+        ilqg=ilqg,
     )

@@ -33,6 +33,7 @@ from __future__ import annotations
 from typing import Any
 
 from into_jax.controller import Controller
+from into_jax.ilqg import ILQGParams
 
 # The machinery lives in into_jax.sampling; these names stay importable from here,
 # where they used to be defined (``from into_jax.into import sampler_controller``).
@@ -55,7 +56,7 @@ def into(
     covariance: str = "quu",
     candidates: bool = False,
     ess_target: float | None = None,
-    **ilqg_kwargs: Any,
+    ilqg: ILQGParams | None = None,
 ) -> Controller:
     """InTO: iLQG, then the KL-control step towards ``N(u_iLQG, beta Quu^-1)``.
 
@@ -73,7 +74,8 @@ def into(
         :func:`into_jax.sampling.sampler_controller`.
       ess_target: if set, in ``(0, 1]``: ``lambda_`` is ignored and chosen each step
         so that the weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
-      **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
+      ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
+        :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
     return sampler_controller(
         task,
@@ -86,6 +88,6 @@ def into(
         sample_around=sample_around,
         covariance=covariance,
         candidates=candidates,
-        ilqg_kwargs=ilqg_kwargs,
+        ilqg=ilqg,
         ess_target=ess_target,
     )

@@ -32,6 +32,7 @@ from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
 from into_jax.ps import ps
+from into_jax.sampling import ilqg_config
 from into_jax.task import Task
 
 # The one list of methods: name -> factory ``f(task, **hyperparameters) -> Controller``.
@@ -238,7 +239,10 @@ def make_controller(
       task: the task; :func:`task_settings` gives the paper's settings on it.
       preset: ``"paper"`` or ``"recommended"`` (see :func:`hyperparameters`);
         ``None`` picks the method's default.
-      **overrides: hyperparameters that replace the preset's.
+      **overrides: hyperparameters that replace the preset's. For the methods whose
+        factory takes ``ilqg=ILQGParams(...)`` (``into``, ``naive``,
+        ``into-adaptive``), iLQG's settings are flat keys (``mu_init=1e-3``) or
+        ``ilqg=`` itself (flat keys replace its fields); see :func:`factory_arguments`.
 
     Examples:
       A misspelt hyperparameter is refused before anything is built:
@@ -250,21 +254,65 @@ def make_controller(
       TypeError: mppi: unexpected hyperparameter 'lamda'; valid: ...
     """
     params = hyperparameters(method, task, preset, **overrides)  # validates the name first
-    valid = valid_keys(method)
-    unknown = sorted(set(params) - set(valid))
+    return METHODS[method](task, **factory_arguments(method, params))
+
+
+_ILQG = "ilqg"  # the factories' parameter for iLQG's settings, ILQGParams
+
+
+def _takes_ilqg_config(method: str) -> bool:
+    """``method``'s factory has the keyword-only parameter ``ilqg`` (an ``ILQGParams``)."""
+    p = inspect.signature(METHODS[method]).parameters.get(_ILQG)
+    return p is not None and p.kind is p.KEYWORD_ONLY
+
+
+def valid_keys(method: str) -> tuple[str, ...]:
+    """The flat hyperparameters ``method`` takes: its factory's keywords and, for the
+    methods that run iLQG, iLQG's (:class:`into_jax.ilqg.ILQGParams`' fields) in place
+    of the factory's ``ilqg`` sub-config.
+
+    Examples:
+      >>> from into_jax.methods import valid_keys
+      >>> valid_keys("naive")
+      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'iterations', 'mu_init', ...)
+    """
+    _check_method(method)
+    sig = inspect.signature(METHODS[method])
+    keys = [n for n, p in sig.parameters.items() if p.kind is p.KEYWORD_ONLY and n != _ILQG]
+    if _takes_ilqg_config(method) or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        keys += [k for k in ILQGParams._fields if k not in keys]
+    return tuple(keys)
+
+
+def factory_arguments(method: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of ``method``'s factory for the flat settings ``params``.
+
+    The one place a method's settings are checked against its keys: an unknown key
+    raises ``TypeError`` naming the method and its valid keys (:func:`valid_keys`).
+    For a factory that takes ``ilqg=ILQGParams(...)``, the flat iLQG keys
+    (``ILQGParams``' fields) become that sub-config (over ``params["ilqg"]`` where
+    given), checked by :func:`into_jax.ilqg.make_params`; the other keys pass as they are.
+
+    Examples:
+      >>> from into_jax.methods import factory_arguments
+      >>> args = factory_arguments("into", {"num_samples": 8, "beta": 0.1, "mu_init": 1e-3})
+      >>> sorted(args), args["ilqg"].mu_init
+      (['beta', 'ilqg', 'num_samples'], 0.001)
+      >>> factory_arguments("into", {"mu_int": 1e-3})
+      Traceback (most recent call last):
+      ...
+      TypeError: into: unexpected hyperparameter 'mu_int'; valid: num_samples, ...
+    """
+    valid = valid_keys(method)  # checks the name
+    routed = _takes_ilqg_config(method)
+    unknown = sorted(set(params) - set(valid) - ({_ILQG} if routed else set()))
     if unknown:
         raise TypeError(
             f"{method}: unexpected hyperparameter {unknown[0]!r}; valid: {', '.join(valid)}"
         )
-    return METHODS[method](task, **params)
-
-
-def valid_keys(method: str) -> tuple[str, ...]:
-    """The hyperparameters ``method`` takes: its factory's keywords, and iLQG's
-    (:class:`into_jax.ilqg.ILQGParams`) for the methods that run iLQG."""
-    _check_method(method)
-    sig = inspect.signature(METHODS[method])
-    keys = [n for n, p in sig.parameters.items() if p.kind is p.KEYWORD_ONLY]
-    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-        keys += [k for k in ILQGParams._fields if k not in keys]
-    return tuple(keys)
+    out = dict(params)
+    if routed:
+        flat = {k: out.pop(k) for k in ILQGParams._fields if k in out}
+        if flat or out.get(_ILQG) is not None:
+            out[_ILQG] = ilqg_config(out.get(_ILQG), flat)
+    return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from into_jax.controller import Controller
+from into_jax.ilqg import ILQGParams
 from into_jax.sampling import sampler_controller
 from into_jax.task import Task
 
@@ -21,7 +22,7 @@ def naive(
     lambda_: float,
     noise_sigma: Any = 0.25,
     candidates: bool = False,
-    **ilqg_kwargs: Any,
+    ilqg: ILQGParams | None = None,
 ) -> Controller:
     """The naive combination controller.
 
@@ -32,7 +33,8 @@ def naive(
       noise_sigma: sampling covariance.
       candidates: beyond the paper: the first two samples are the shifted previous
         plan and ``u_iLQG`` (zero noise); see :func:`into_jax.sampling.sampler_controller`.
-      **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
+      ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
+        :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
     return sampler_controller(
         task,
@@ -43,5 +45,5 @@ def naive(
         k=0.0,
         sample_around="ilqg",
         candidates=candidates,
-        ilqg_kwargs=ilqg_kwargs,
+        ilqg=ilqg,
     )

@@ -160,6 +160,30 @@ def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
     return H / beta, pd & result.backward_pass_ok
 
 
+def ilqg_config(
+    ilqg: ilqg_lib.ILQGParams | None = None, flat: dict[str, Any] | None = None
+) -> ilqg_lib.ILQGParams:
+    """iLQG's settings, checked: ``ilqg`` with the flat keys ``flat`` replacing its fields.
+
+    Every field goes through :func:`into_jax.ilqg.make_params` (its ``ValueError`` names
+    the bad one), whichever way it came: ``ILQGParams(...)``, flat keys, or both.
+
+    Examples:
+      >>> from into_jax.ilqg import ILQGParams
+      >>> ilqg_config(ILQGParams(iterations=2), {"mu_init": 1e-3})[:2]
+      (2, 0.001)
+      >>> ilqg_config({"iterations": 2})
+      Traceback (most recent call last):
+      ...
+      TypeError: ilqg: expected an into_jax.ilqg.ILQGParams or None, got dict
+    """
+    if ilqg is not None and not isinstance(ilqg, ilqg_lib.ILQGParams):
+        raise TypeError(
+            f"ilqg: expected an into_jax.ilqg.ILQGParams or None, got {type(ilqg).__name__}"
+        )
+    return ilqg_lib.make_params(**{**(ilqg._asdict() if ilqg else {}), **(flat or {})})
+
+
 def sampler_controller(
     task: Task,
     *,
@@ -172,6 +196,7 @@ def sampler_controller(
     sample_around: str = "previous",
     covariance: str = "quu",
     candidates: bool = False,
+    ilqg: ilqg_lib.ILQGParams | None = None,
     ilqg_kwargs: dict | None = None,
     ess_target: float | None = None,
     mixing: str = "fixed",
@@ -200,6 +225,10 @@ def sampler_controller(
     the jitted function: one compiled program then serves every value, and a sweep is
     a ``vmap`` over them. Range checks only run on concrete values; with a traced
     ``k`` the iLQG term is always computed.
+
+    ``ilqg``: iLQG's settings (:class:`~into_jax.ilqg.ILQGParams`, checked by
+    :func:`~into_jax.ilqg.make_params`; ``None``: its defaults). ``ilqg_kwargs``, flat
+    keywords of ``make_params`` (the older spelling), replace fields of ``ilqg``.
 
     ``merge_rollouts`` (a speed switch; results are the same): when the samples do not
     depend on iLQG (``sample_around="previous"``), roll them out in the same batch as
@@ -243,7 +272,7 @@ def sampler_controller(
             f"candidates and must be >= {num_candidates + 1}, got {num_samples}"
         )
     noise = sampler.make_noise(noise_sigma, task.nu)
-    params = ilqg_lib.make_params(**(ilqg_kwargs or {}))
+    params = ilqg_config(ilqg, ilqg_kwargs)
     adaptive_mixing = mixing == "agreement" and k_on
 
     # Samples around the previous plan do not depend on iLQG: they join its line search

@@ -25,6 +25,7 @@ DOCTESTED = [
     "into_jax.small_linalg",
     "into_jax.weights",
     "tasks",
+    "into_jax.sampling",
     "benchmarks.spec",
 ]
 

@@ -1,5 +1,6 @@
 """The method registry: one list of methods (``into_jax.methods.register_method``)."""
 
+import inspect
 import json
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import tasks
 from benchmarks import report
 from into_jax import methods
 from into_jax.controller import Controller
+from into_jax.ilqg import ILQGParams, make_params
 from into_jax.mppi import mppi
 from tasks.settings import paper_settings
 
@@ -109,3 +111,44 @@ def test_register_settings_fills_the_table_for_a_task_name():
         methods.register_settings("cartpole", "lqr", {})
     with pytest.raises(TypeError, match="settings: expected a mapping"):
         methods.register_settings("cartpole", "ps", 5)
+
+
+def test_flat_ilqg_keys_become_the_factory_s_ilqg_sub_config():
+    seen = {}
+
+    def spy(task, *, num_samples: int, ilqg: ILQGParams | None = None):
+        seen.update(num_samples=num_samples, ilqg=ilqg)
+        return mppi(task, num_samples=num_samples, lambda_=0.1)
+
+    methods.register_method("spy", spy)
+    try:
+        assert methods.valid_keys("spy") == ("num_samples", *ILQGParams._fields)
+        task = tasks.get("cartpole")
+        methods.make_controller("spy", task, num_samples=4, mu_init=1e-3, iterations=2)
+        assert seen == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3, iterations=2)}
+        methods.make_controller("spy", task, num_samples=4)
+        assert seen["ilqg"] is None  # the factory's own default
+        # ilqg= itself, with flat keys replacing its fields; checked by make_params.
+        methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(tol=0.5), z_min=0.1)
+        assert seen["ilqg"] == make_params(tol=0.5, z_min=0.1)
+        with pytest.raises(ValueError, match="mu_factor: must be > 1"):
+            methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(mu_factor=0.5))
+        with pytest.raises(TypeError, match="ilqg: expected an into_jax.ilqg.ILQGParams"):
+            methods.make_controller("spy", task, num_samples=4, ilqg={"tol": 0.5})
+        with pytest.raises(TypeError, match="spy: unexpected hyperparameter 'mu_int'; valid: num"):
+            methods.make_controller("spy", task, num_samples=4, mu_int=1e-3)
+    finally:
+        del methods.METHODS["spy"]
+
+
+@pytest.mark.parametrize("method", ["into", "naive", "into-adaptive"])
+def test_the_ilqg_methods_take_a_typed_ilqg_config(method):
+    factory = methods.METHODS[method]
+    assert inspect.signature(factory).parameters["ilqg"].default is None
+    args = methods.factory_arguments(method, {"num_samples": 4, "mu_init": 1e-3})
+    assert args == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3)}
+    assert methods.factory_arguments(method, {"num_samples": 4}) == {"num_samples": 4}
+    with pytest.raises(TypeError, match="mu_init"):  # flat keys are the registry's, only
+        factory(None, mu_init=1e-3)
+    with pytest.raises(TypeError, match=f"{method}: unexpected hyperparameter 'mu_int'"):
+        methods.factory_arguments(method, {"mu_int": 1e-3})
