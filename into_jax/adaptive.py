@@ -47,15 +47,16 @@ from __future__ import annotations
 
 from typing import Any
 
-# The rule's arithmetic is the leaf module into_jax.mixing (into.py uses it, and this
-# module's into_adaptive is a configuration of into.py's sampler_controller); the
+# The rule's arithmetic is the leaf module into_jax.mixing (sampling.py uses it, and
+# this module's into_adaptive is a configuration of sampling.py's sampler_controller); the
 # names below stay importable from here, where they used to live.
 from into_jax.checks import check_beta_max_factor as check_beta_max_factor
 from into_jax.checks import check_unit as check_unit
 from into_jax.controller import Controller
-from into_jax.into import sampler_controller
+from into_jax.ilqg import ILQGParams
 from into_jax.mixing import MixingInfo as MixingInfo
 from into_jax.mixing import agreement_mixing as agreement_mixing
+from into_jax.sampling import sampler_controller
 from into_jax.task import Task
 
 
@@ -72,7 +73,7 @@ def into_adaptive(
     noise_sigma: Any = 0.25,
     sample_around: str = "previous",
     covariance: str = "quu",
-    **ilqg_kwargs: Any,
+    ilqg: ILQGParams | None = None,
 ) -> Controller:
     """InTO with an ESS-targeted ``lambda`` and the agreement rule for ``k``, ``beta``.
 
@@ -85,7 +86,8 @@ def into_adaptive(
       adapt_beta: widen ``beta`` with the disagreement (module docstring).
       beta_max_factor: bound of ``beta / beta_0``, ``>= 1``.
       noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
-      **ilqg_kwargs: iLQG hyperparameters (:func:`into_jax.ilqg.make_params`).
+      ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
+        :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
     return sampler_controller(
         task,
@@ -102,5 +104,5 @@ def into_adaptive(
         beta=beta,
         sample_around=sample_around,
         covariance=covariance,
-        ilqg_kwargs=ilqg_kwargs,
+        ilqg=ilqg,
     )

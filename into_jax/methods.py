@@ -4,17 +4,23 @@ The one list of methods is :data:`METHODS`, filled by :func:`register_method` (t
 built-in eight below; a user's own method registers the same way and is then known to
 ``make_controller``, ``hyperparameters`` and the CLI's ``--methods``).
 
-A task's ``defaults[method]`` supply the paper's hyperparameters; keyword
-overrides win. :data:`PAPER_METHODS` are the paper's four (Table I); the rest are
-beyond the paper: ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``,
-:mod:`into_jax.adaptive`), ``ps`` (predictive sampling), ``cem`` and ``gradshoot``
-(first-order shooting with optax).
+The per-(task, method) settings table :data:`SETTINGS` supplies the paper's
+hyperparameters (the ``"paper"`` preset's base): it is filled by
+:func:`register_settings`, for the bundled tasks by the ``tasks`` package
+(``tasks/settings.py``; this library never imports ``tasks``). A task's own
+``Task.defaults[method]``, where it has one, replaces the table's entry for that task
+(:func:`task_settings`); keyword overrides win over both.
+
+:data:`PAPER_METHODS` are the paper's four (Table I); the rest are beyond the paper:
+``into-adaptive`` (InTO with automatic ``lambda`` and ``k``, :mod:`into_jax.adaptive`),
+``ps`` (predictive sampling), ``cem`` and ``gradshoot`` (first-order shooting with
+optax).
 """
 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from into_jax.adaptive import into_adaptive
@@ -26,6 +32,7 @@ from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
 from into_jax.ps import ps
+from into_jax.sampling import ilqg_config
 from into_jax.task import Task
 
 # The one list of methods: name -> factory ``f(task, **hyperparameters) -> Controller``.
@@ -95,7 +102,52 @@ def paper_methods() -> tuple[str, ...]:
     return tuple(_PAPER)
 
 
-# Presets: "paper" is the task's table of the paper's settings (``task.defaults``);
+# The per-(task, method) table of the paper's settings: (task name, method) -> settings.
+# Filled by register_settings (the tasks package registers the bundled tasks' rows).
+SETTINGS: dict[tuple[str, str], dict[str, Any]] = {}
+
+
+def register_settings(task_name: str, method: str, settings: Mapping[str, Any]) -> None:
+    """Records the settings of ``method`` on the task named ``task_name``.
+
+    They are the ``"paper"`` preset's base for every :class:`~into_jax.task.Task` of
+    that name (:func:`task_settings`); registering a row again replaces it.
+
+    Args:
+      task_name: the task's ``name`` (``Task.name``).
+      method: a registered method (:func:`names`).
+      settings: ``{hyperparameter: value}``, copied.
+
+    Examples:
+      >>> from into_jax import methods
+      >>> methods.register_settings("my_arm", "mppi", {"num_samples": 64, "lambda_": 0.5})
+      >>> methods.SETTINGS["my_arm", "mppi"]
+      {'num_samples': 64, 'lambda_': 0.5}
+      >>> del methods.SETTINGS["my_arm", "mppi"]
+    """
+    if not isinstance(task_name, str) or not task_name:
+        raise ValueError(f"task_name: expected a non-empty string, got {task_name!r}")
+    _check_method(method)
+    if not isinstance(settings, Mapping):
+        raise TypeError(f"settings: expected a mapping, got {type(settings).__name__}")
+    SETTINGS[task_name, method] = dict(settings)
+
+
+def task_settings(task: Task, method: str) -> dict[str, Any]:
+    """The base settings of ``method`` on ``task``, before presets and overrides.
+
+    ``task.defaults[method]`` where the task has its own entry (a per-task override,
+    for tasks built with ``make_task(..., defaults=...)``), else the table's row
+    ``SETTINGS[task.name, method]`` (:func:`register_settings`), else ``{}`` (the
+    factory's own defaults). A fresh dict.
+    """
+    _check_method(method)
+    if method in task.defaults:
+        return dict(task.defaults[method])
+    return dict(SETTINGS.get((task.name, method), {}))
+
+
+# Presets: "paper" is the task's row of the paper's settings (:func:`task_settings`);
 # "recommended" overlays, for the methods that have one, the settings measured to work
 # beyond the paper (benchmarks/FIDELITY.md). A method without a recommendation has
 # only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
@@ -145,10 +197,11 @@ def hyperparameters(
 ) -> dict[str, Any]:
     """The settings ``make_controller(method, task, preset=..., **overrides)`` uses.
 
-    ``preset="paper"``: the task's table of the paper's settings (with the paper's
-    value of each key a recommendation sets, :data:`PAPER_VALUES`); ``"recommended"``:
-    those with the method's recommended overlay (:data:`RECOMMENDED`); ``None``: the
-    method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides win over both.
+    ``preset="paper"``: the task's row of the paper's settings (:func:`task_settings`;
+    with the paper's value of each key a recommendation sets, :data:`PAPER_VALUES`);
+    ``"recommended"``: those with the method's recommended overlay (:data:`RECOMMENDED`);
+    ``None``: the method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides
+    win over both.
 
     Examples:
       Building the task loads its model (about a second); nothing is compiled.
@@ -173,7 +226,7 @@ def hyperparameters(
             f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
         )
     overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
-    return {**task.defaults.get(method, {}), **overlay, **overrides}
+    return {**task_settings(task, method), **overlay, **overrides}
 
 
 def make_controller(
@@ -183,10 +236,13 @@ def make_controller(
 
     Args:
       method: a registered name (:func:`names`).
-      task: the task; its ``defaults[method]`` are the paper's settings.
+      task: the task; :func:`task_settings` gives the paper's settings on it.
       preset: ``"paper"`` or ``"recommended"`` (see :func:`hyperparameters`);
         ``None`` picks the method's default.
-      **overrides: hyperparameters that replace the preset's.
+      **overrides: hyperparameters that replace the preset's. For the methods whose
+        factory takes ``ilqg=ILQGParams(...)`` (``into``, ``naive``,
+        ``into-adaptive``), iLQG's settings are flat keys (``mu_init=1e-3``) or
+        ``ilqg=`` itself (flat keys replace its fields); see :func:`factory_arguments`.
 
     Examples:
       A misspelt hyperparameter is refused before anything is built:
@@ -198,21 +254,65 @@ def make_controller(
       TypeError: mppi: unexpected hyperparameter 'lamda'; valid: ...
     """
     params = hyperparameters(method, task, preset, **overrides)  # validates the name first
-    valid = valid_keys(method)
-    unknown = sorted(set(params) - set(valid))
+    return METHODS[method](task, **factory_arguments(method, params))
+
+
+_ILQG = "ilqg"  # the factories' parameter for iLQG's settings, ILQGParams
+
+
+def _takes_ilqg_config(method: str) -> bool:
+    """``method``'s factory has the keyword-only parameter ``ilqg`` (an ``ILQGParams``)."""
+    p = inspect.signature(METHODS[method]).parameters.get(_ILQG)
+    return p is not None and p.kind is p.KEYWORD_ONLY
+
+
+def valid_keys(method: str) -> tuple[str, ...]:
+    """The flat hyperparameters ``method`` takes: its factory's keywords and, for the
+    methods that run iLQG, iLQG's (:class:`into_jax.ilqg.ILQGParams`' fields) in place
+    of the factory's ``ilqg`` sub-config.
+
+    Examples:
+      >>> from into_jax.methods import valid_keys
+      >>> valid_keys("naive")
+      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'iterations', 'mu_init', ...)
+    """
+    _check_method(method)
+    sig = inspect.signature(METHODS[method])
+    keys = [n for n, p in sig.parameters.items() if p.kind is p.KEYWORD_ONLY and n != _ILQG]
+    if _takes_ilqg_config(method) or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        keys += [k for k in ILQGParams._fields if k not in keys]
+    return tuple(keys)
+
+
+def factory_arguments(method: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of ``method``'s factory for the flat settings ``params``.
+
+    The one place a method's settings are checked against its keys: an unknown key
+    raises ``TypeError`` naming the method and its valid keys (:func:`valid_keys`).
+    For a factory that takes ``ilqg=ILQGParams(...)``, the flat iLQG keys
+    (``ILQGParams``' fields) become that sub-config (over ``params["ilqg"]`` where
+    given), checked by :func:`into_jax.ilqg.make_params`; the other keys pass as they are.
+
+    Examples:
+      >>> from into_jax.methods import factory_arguments
+      >>> args = factory_arguments("into", {"num_samples": 8, "beta": 0.1, "mu_init": 1e-3})
+      >>> sorted(args), args["ilqg"].mu_init
+      (['beta', 'ilqg', 'num_samples'], 0.001)
+      >>> factory_arguments("into", {"mu_int": 1e-3})
+      Traceback (most recent call last):
+      ...
+      TypeError: into: unexpected hyperparameter 'mu_int'; valid: num_samples, ...
+    """
+    valid = valid_keys(method)  # checks the name
+    routed = _takes_ilqg_config(method)
+    unknown = sorted(set(params) - set(valid) - ({_ILQG} if routed else set()))
     if unknown:
         raise TypeError(
             f"{method}: unexpected hyperparameter {unknown[0]!r}; valid: {', '.join(valid)}"
         )
-    return METHODS[method](task, **params)
-
-
-def valid_keys(method: str) -> tuple[str, ...]:
-    """The hyperparameters ``method`` takes: its factory's keywords, and iLQG's
-    (:class:`into_jax.ilqg.ILQGParams`) for the methods that run iLQG."""
-    _check_method(method)
-    sig = inspect.signature(METHODS[method])
-    keys = [n for n, p in sig.parameters.items() if p.kind is p.KEYWORD_ONLY]
-    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-        keys += [k for k in ILQGParams._fields if k not in keys]
-    return tuple(keys)
+    out = dict(params)
+    if routed:
+        flat = {k: out.pop(k) for k in ILQGParams._fields if k in out}
+        if flat or out.get(_ILQG) is not None:
+            out[_ILQG] = ilqg_config(out.get(_ILQG), flat)
+    return out

@@ -1,12 +1,18 @@
 """The method registry: one list of methods (``into_jax.methods.register_method``)."""
 
+import inspect
+import json
+from pathlib import Path
+
 import pytest
 
 import tasks
 from benchmarks import report
 from into_jax import methods
 from into_jax.controller import Controller
+from into_jax.ilqg import ILQGParams, make_params
 from into_jax.mppi import mppi
+from tasks.settings import paper_settings
 
 
 @pytest.fixture
@@ -57,5 +63,92 @@ def test_the_paper_order_is_the_registry_s_and_tasks_know_no_method_names():
     assert report.METHOD_ORDER == methods.paper_methods() == ("into", "mppi", "naive", "ilqg")
     assert report.METHOD_ORDER + report.EXTRA_METHOD_ORDER == tuple(methods.names())
     task = tasks.get("cartpole")
-    assert set(task.defaults) <= set(methods.names())
-    assert methods.hyperparameters("ps", task) == task.defaults.get("ps", {})
+    assert task.defaults == {}  # the bundled tasks' settings are the table's rows
+    assert {m for (_, m) in methods.SETTINGS} <= set(methods.names())
+    assert methods.hyperparameters("ps", task) == paper_settings("cartpole", "ps")
+
+
+# Recorded (by a one-off script) before the settings moved out of the task configs
+# into tasks/settings.py: hyperparameters(method, task, preset) for every task, method
+# and preset (None: the method's default preset), as to_jsonable gives them.
+PINNED = json.loads((Path(__file__).parent / "data" / "hyperparameters.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def bundled_tasks():
+    return {name: tasks.get(name) for name in tasks.names()}
+
+
+def test_hyperparameters_are_the_pinned_ones_for_every_task_method_and_preset(bundled_tasks):
+    got = {
+        f"{t}/{m}/{p}": methods.hyperparameters(m, task, preset=p)
+        for t, task in bundled_tasks.items()
+        for m in methods.names()
+        for p in (None, *methods.presets(m))
+    }
+    assert got.keys() == PINNED.keys()
+    for key, value in got.items():  # as JSON text: 1 and 1.0 differ
+        assert json.dumps(value, sort_keys=True) == json.dumps(PINNED[key], sort_keys=True), key
+
+
+def test_a_task_s_own_defaults_replace_the_table_row_of_the_methods_they_name():
+    task = tasks.get("cartpole", defaults={"mppi": {"num_samples": 7}})
+    assert methods.hyperparameters("mppi", task) == {"num_samples": 7}
+    assert methods.hyperparameters("naive", task) == paper_settings("cartpole", "naive")
+
+
+def test_register_settings_fills_the_table_for_a_task_name():
+    task = tasks.get("cartpole")
+    before = dict(methods.SETTINGS)
+    try:
+        methods.register_settings("cartpole", "ps", {"num_samples": 5})
+        assert methods.hyperparameters("ps", task) == {"num_samples": 5}
+    finally:
+        methods.SETTINGS.clear()
+        methods.SETTINGS.update(before)
+    assert methods.hyperparameters("ps", task) == paper_settings("cartpole", "ps")
+    with pytest.raises(ValueError, match="unknown method 'lqr'"):
+        methods.register_settings("cartpole", "lqr", {})
+    with pytest.raises(TypeError, match="settings: expected a mapping"):
+        methods.register_settings("cartpole", "ps", 5)
+
+
+def test_flat_ilqg_keys_become_the_factory_s_ilqg_sub_config():
+    seen = {}
+
+    def spy(task, *, num_samples: int, ilqg: ILQGParams | None = None):
+        seen.update(num_samples=num_samples, ilqg=ilqg)
+        return mppi(task, num_samples=num_samples, lambda_=0.1)
+
+    methods.register_method("spy", spy)
+    try:
+        assert methods.valid_keys("spy") == ("num_samples", *ILQGParams._fields)
+        task = tasks.get("cartpole")
+        methods.make_controller("spy", task, num_samples=4, mu_init=1e-3, iterations=2)
+        assert seen == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3, iterations=2)}
+        methods.make_controller("spy", task, num_samples=4)
+        assert seen["ilqg"] is None  # the factory's own default
+        # ilqg= itself, with flat keys replacing its fields; checked by make_params.
+        methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(tol=0.5), z_min=0.1)
+        assert seen["ilqg"] == make_params(tol=0.5, z_min=0.1)
+        with pytest.raises(ValueError, match="mu_factor: must be > 1"):
+            methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(mu_factor=0.5))
+        with pytest.raises(TypeError, match="ilqg: expected an into_jax.ilqg.ILQGParams"):
+            methods.make_controller("spy", task, num_samples=4, ilqg={"tol": 0.5})
+        with pytest.raises(TypeError, match="spy: unexpected hyperparameter 'mu_int'; valid: num"):
+            methods.make_controller("spy", task, num_samples=4, mu_int=1e-3)
+    finally:
+        del methods.METHODS["spy"]
+
+
+@pytest.mark.parametrize("method", ["into", "naive", "into-adaptive"])
+def test_the_ilqg_methods_take_a_typed_ilqg_config(method):
+    factory = methods.METHODS[method]
+    assert inspect.signature(factory).parameters["ilqg"].default is None
+    args = methods.factory_arguments(method, {"num_samples": 4, "mu_init": 1e-3})
+    assert args == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3)}
+    assert methods.factory_arguments(method, {"num_samples": 4}) == {"num_samples": 4}
+    with pytest.raises(TypeError, match="mu_init"):  # flat keys are the registry's, only
+        factory(None, mu_init=1e-3)
+    with pytest.raises(TypeError, match=f"{method}: unexpected hyperparameter 'mu_int'"):
+        methods.factory_arguments(method, {"mu_int": 1e-3})
