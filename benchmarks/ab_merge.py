@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     import into_jax
     import tasks
     from into_jax.controller import PlanState
+    from into_jax.ilqg import make_params
     from into_jax.rollout import rollout_batch
 
     into_jax.enable_compilation_cache()
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             noise_sigma=hp["noise_sigma"],
             candidates=cand,
             merge_rollouts=merge,
-            ilqg_kwargs={"line_search": ls},
+            ilqg=make_params(line_search=ls),
         )
         fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[0])
         name = f"InTO step, candidates={cand}, merged={merge}"
