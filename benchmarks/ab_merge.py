@@ -11,7 +11,8 @@ search (:class:`into_jax.ilqg.ILQGParams`) beside the parallel one.
     python -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \\
         --out benchmarks/results/ab_merge_cpu_cartpole.json
     python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \\
-        --line-search both --out benchmarks/results/ab_linesearch_cpu_cartpole.json
+        --line-search both --warm-steps 200 \\
+        --out benchmarks/results/ab_linesearch_cpu_cartpole_warm.json
 """
 
 from __future__ import annotations
@@ -33,10 +34,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--line-search", choices=("parallel", "backtracking", "both"), default="parallel"
     )
+    p.add_argument(
+        "--warm-steps",
+        type=int,
+        default=0,
+        help="time at the state and plan reached after this many closed-loop steps of "
+        "the first variant from x0 (default 0: x0 and a zero plan)",
+    )
     p.add_argument("--out", help="JSON of the medians")
     args = p.parse_args(argv)
     if args.repeats < 1 or args.rounds < 1:
         p.error("--repeats and --rounds must be >= 1")
+    if args.warm_steps < 0:
+        p.error("--warm-steps must be >= 0")
 
     import jax
     import jax.numpy as jnp
@@ -74,12 +84,20 @@ def main(argv: list[str] | None = None) -> int:
             merge_rollouts=merge,
             ilqg=make_params(line_search=ls),
         )
-        fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[0])
+        fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[:2])
         name = f"InTO step, candidates={cand}, merged={merge}"
         name += f", {ls}" if len(searches) > 1 else ""
         t0 = time.perf_counter()
         variants[name] = fn.lower(U, x, key).compile()
         print(f"{name}: compile {time.perf_counter() - t0:.1f} s", flush=True)
+    if args.warm_steps:
+        # A state and plan from the closed loop (mid-task), not the cold start: the
+        # line search accepts alpha = 1 there more often than at x0 with a zero plan.
+        first, plant = next(iter(variants.values())), jax.jit(task.step)
+        for i in range(args.warm_steps):
+            u, state = first(U, x, jax.random.fold_in(key, i))
+            U, x = state.U, plant(x, u)
+        print(f"timing at the state after {args.warm_steps} closed-loop steps: x = {x}")
     V = jnp.zeros((K, task.horizon, task.nu))
     roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost)
     variants[f"rollout of K = {K}"] = roll.lower(V, x).compile()
@@ -112,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             jax=jax.__version__,
             repeats=args.repeats,
             rounds=args.rounds,
+            warm_steps=args.warm_steps,
         )
         Path(args.out).write_text(json.dumps(out, indent=1))
     return 0
