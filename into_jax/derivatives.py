@@ -1,7 +1,10 @@
 """Derivatives along a trajectory, ``vmap``ped over time.
 
 * dynamics: ``A_t = df/dx``, ``B_t = df/du`` by ``jax.jacfwd`` through the MJX step
-  (forward mode: reverse mode fails on MJX's solver ``while_loop``);
+  (forward mode: reverse mode fails on MJX's solver ``while_loop``), or, as a
+  diagnostic beyond the paper, by central differences of the same MJX step
+  (``method="central"``: where ``jacfwd`` through MJX 3.17's solver is wrong, at a
+  sticking frictionloss, ``docs/DESIGN.md``);
 * costs: gradients and Hessians of the smooth running and terminal costs.
 
 Non-finite entries (MJX can produce them where contacts make or break) are
@@ -61,13 +64,46 @@ def step_jacobians(task: Task, x: jax.Array, u: jax.Array) -> tuple[jax.Array, j
     return jax.jacfwd(task.step, argnums=(0, 1))(x, u)
 
 
-def linearize(task: Task, X: jax.Array, U: jax.Array) -> Linearization:
+def step_jacobians_central(
+    task: Task, x: jax.Array, u: jax.Array, eps: float
+) -> tuple[jax.Array, jax.Array]:
+    """``(df/dx [nx, nx], df/du [nx, nu])`` by central differences of the MJX step.
+
+    ``z = (x, u)``; column ``i`` is ``(f(z + h_i e_i) - f(z - h_i e_i)) / (2 h_i)`` with
+    ``h_i = eps (1 + |z_i|)``; the ``2 (nx + nu)`` steps run in one ``vmap``.
+    """
+    nx = x.shape[0]
+    z = jnp.concatenate([x, u])
+    h = eps * (1.0 + jnp.abs(z))
+    E = jnp.diag(h)
+
+    def f(dz):
+        return task.step(x + dz[:nx], u + dz[nx:])
+
+    plus, minus = jnp.split(jax.vmap(f)(jnp.concatenate([E, -E])), 2)
+    J = ((plus - minus) / (2.0 * h)[:, None]).T  # [nx, nx + nu]
+    return J[:, :nx], J[:, nx:]
+
+
+METHODS = ("jacfwd", "central")
+
+
+def linearize(
+    task: Task, X: jax.Array, U: jax.Array, method: str = "jacfwd", eps: float = 1e-3
+) -> Linearization:
     """Jacobians of the control step at ``(X[t], U[t])``, ``t < T``.
 
     Args:
       X: states ``[T+1, nx]`` (the last is unused). U: controls ``[T, nu]``.
+      method: ``"jacfwd"`` (forward mode through MJX) or ``"central"``
+        (:func:`step_jacobians_central`, relative step ``eps``).
     """
-    A, B = jax.vmap(step_jacobians, in_axes=(None, 0, 0))(task, X[:-1], U)
+    if method == "jacfwd":
+        A, B = jax.vmap(step_jacobians, in_axes=(None, 0, 0))(task, X[:-1], U)
+    elif method == "central":
+        A, B = jax.vmap(step_jacobians_central, in_axes=(None, 0, 0, None))(task, X[:-1], U, eps)
+    else:
+        raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
     (A, B), bad = _finite(A, B)
     return Linearization(A, B, bad)
 

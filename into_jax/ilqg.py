@@ -30,7 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from into_jax import derivatives, lqr
+from into_jax import derivatives as derivatives_lib
+from into_jax import lqr
 from into_jax.checks import check_choice, check_int, check_positive
 from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.rollout import Trajectory, rollout, rollout_feedback
@@ -97,6 +98,9 @@ class ILQGParams(NamedTuple):
       line_search: ``"parallel"`` (all steps in one batch, the cheapest accepted
         wins) or ``"backtracking"`` (in order, the first accepted wins; the
         authors' rule).
+      derivatives: ``"jacfwd"`` (the design: forward mode through MJX) or
+        ``"central"`` (central differences of the MJX step, a diagnostic beyond the
+        paper; :func:`into_jax.derivatives.linearize`), with relative step ``fd_eps``.
     """
 
     iterations: int = 1
@@ -108,6 +112,8 @@ class ILQGParams(NamedTuple):
     tol: float = 1e-7
     z_min: float = 0.0
     line_search: str = "parallel"
+    derivatives: str = "jacfwd"
+    fd_eps: float = 1e-3
 
 
 LINE_SEARCHES = ("parallel", "backtracking")
@@ -124,6 +130,8 @@ def make_params(
     tol: float = 1e-7,
     z_min: float = 0.0,
     line_search: str = "parallel",
+    derivatives: str = "jacfwd",
+    fd_eps: float = 1e-3,
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
@@ -139,6 +147,8 @@ def make_params(
     if not float(tol) >= 0:
         raise ValueError(f"tol: must be >= 0, got {tol!r}")
     check_choice("line_search", line_search, LINE_SEARCHES)
+    check_choice("derivatives", derivatives, derivatives_lib.METHODS)
+    check_positive("fd_eps", fd_eps)
     return ILQGParams(
         iterations=int(iterations),
         mu_init=float(mu_init),
@@ -149,6 +159,8 @@ def make_params(
         tol=float(tol),
         z_min=float(z_min),
         line_search=line_search,
+        derivatives=derivatives,
+        fd_eps=float(fd_eps),
     )
 
 
@@ -280,8 +292,8 @@ def solve(
         zeros_k = jnp.zeros((extra.shape[0], T, nu), dtype)
 
     def iteration(s: _SolveState) -> _SolveState:
-        lin = derivatives.linearize(task, s.X, s.U)
-        cd = derivatives.quadratize(task, s.X, s.U)
+        lin = derivatives_lib.linearize(task, s.X, s.U, params.derivatives, params.fd_eps)
+        cd = derivatives_lib.quadratize(task, s.X, s.U)
         bad_derivs = lin.nonfinite | cd.nonfinite
         mu, dmu = jax.lax.cond(
             bad_derivs, lambda: _increase(s.mu, s.dmu, params), lambda: (s.mu, s.dmu)

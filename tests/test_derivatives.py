@@ -69,6 +69,35 @@ def test_jacfwd_matches_central_differences_of_c_mj_step_rk4_x64():
         np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-8)
 
 
+def test_central_differences_match_c_mj_step_rk4_x64():
+    # The diagnostic alternative to jacfwd (ILQGParams(derivatives="central")), through
+    # linearize's vmap over time, against central differences of C mj_step.
+    m = mujoco.MjModel.from_xml_path(cartpole.XML)
+    X = np.array([x for x, _ in POINTS] + [POINTS[0][0]])
+    U = np.array([u for _, u in POINTS])
+    with jax.enable_x64(True):
+        task = cartpole.make()
+        lin = fast_jit(lambda X, U: derivatives.linearize(task, X, U, "central", 1e-6))(
+            jnp.asarray(X), jnp.asarray(U)
+        )
+        assert lin.A.dtype == jnp.float64 and lin.A.shape == (3, 4, 4)
+
+    def f(x, u):
+        d = _c_data(m, x, u)
+        mujoco.mj_step(m, d)
+        return np.concatenate([d.qpos, d.qvel])
+
+    eps = 1e-6
+    for t, (x, u) in enumerate(POINTS):
+        x, u = np.asarray(x), np.asarray(u)
+        A_fd = np.stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in np.eye(4)], 1)
+        B_fd = np.stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in np.eye(1)], 1)
+        np.testing.assert_allclose(np.asarray(lin.A[t]), A_fd, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(np.asarray(lin.B[t]), B_fd, rtol=1e-6, atol=1e-8)
+    with pytest.raises(ValueError, match="method"):
+        derivatives.linearize(task, jnp.asarray(X), jnp.asarray(U), "forward")
+
+
 def test_linearize_vmaps_over_time_and_guards_nonfinite():
     task = tasks.get("cartpole", horizon=4)
     X = jnp.tile(task.x0, (5, 1))

@@ -185,6 +185,10 @@ def test_backtracking_takes_the_first_accepted_step_x64():
     assert float(cheapest.cost) < float(first.cost)
 
 
-def test_line_search_validation():
+def test_line_search_and_derivatives_validation():
     with pytest.raises(ValueError, match="line_search"):
         ilqg.make_params(line_search="armijo")
+    with pytest.raises(ValueError, match="derivatives"):
+        ilqg.make_params(derivatives="fd")
+    with pytest.raises(ValueError, match="fd_eps"):
+        ilqg.make_params(derivatives="central", fd_eps=0.0)
