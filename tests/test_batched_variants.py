@@ -200,6 +200,7 @@ X = jnp.array([0.1, 0.0, 0.2, -0.1])
 U0 = 0.2 * jnp.ones((T, 2))
 
 
+@pytest.mark.slow  # three compiles, about a minute: keeps CI's default tier under 15 min
 def test_traced_covariance_equals_the_static_one():
     task = point_mass_goal_task(T, GOAL)
     key = jax.random.PRNGKey(7)

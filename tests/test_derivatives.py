@@ -102,11 +102,12 @@ def test_linearize_vmaps_over_time_and_guards_nonfinite():
     task = tasks.get("cartpole", horizon=4)
     X = jnp.tile(task.x0, (5, 1))
     U = jnp.zeros((4, 1))
-    lin = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
+    linearize = fast_jit(lambda X, U: derivatives.linearize(task, X, U))  # one compile
+    lin = linearize(X, U)
     assert lin.A.shape == (4, 4, 4) and lin.B.shape == (4, 4, 1)
     assert not bool(lin.nonfinite)
     # A NaN state makes the Jacobians NaN: they come back zeroed and flagged.
-    lin_nan = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X.at[2].set(jnp.nan), U)
+    lin_nan = linearize(X.at[2].set(jnp.nan), U)
     assert bool(lin_nan.nonfinite)
     assert bool(jnp.all(jnp.isfinite(lin_nan.A))) and bool(jnp.all(jnp.isfinite(lin_nan.B)))
 
