@@ -6,13 +6,18 @@ earlier sequence (line search, then the samples). Both are compiled in one proce
 then timed interleaved over rounds so that load drift hits them alike; the bare
 K-sample rollout of the same task is timed in the same rounds, for the issue's
 "InTO step / rollout" ratio. ``--line-search both`` adds iLQG's backtracking line
-search (:class:`into_jax.ilqg.ILQGParams`) beside the parallel one.
+search (:class:`into_jax.ilqg.ILQGParams`) beside the parallel one. ``--reuse both``
+adds the controllers that take iLQG's nominal trajectory from the previous step's
+prediction (``reuse_nominal``, :func:`into_jax.ilqg.nominal_trajectory`); that needs
+``--warm-steps`` of at least 1, so that the timed state carries a prediction.
 
     python -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \\
         --out benchmarks/results/ab_merge_cpu_cartpole.json
     python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \\
         --line-search both --warm-steps 200 \\
         --out benchmarks/results/ab_linesearch_cpu_cartpole_warm.json
+    python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \
+        --reuse both --warm-steps 200 --out benchmarks/results/ab_reuse_cpu_cartpole.json
 """
 
 from __future__ import annotations
@@ -24,6 +29,12 @@ import time
 from pathlib import Path
 
 
+def _step(controller, state, x, key):
+    """``(u, next state, whether iLQG reused the predicted nominal)`` of one step."""
+    u, state, info = controller.step(state, x, key)
+    return u, state, info.ilqg.nominal_reused
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.ab_merge", description=__doc__)
     p.add_argument("--task", default="cartpole")
@@ -33,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--merged", choices=("on", "off", "both"), default="both")
     p.add_argument(
         "--line-search", choices=("parallel", "backtracking", "both"), default="parallel"
+    )
+    p.add_argument(
+        "--reuse",
+        choices=("on", "off", "both"),
+        default="off",
+        help="reuse_nominal of the controllers (default off: the earlier measurements)",
     )
     p.add_argument(
         "--warm-steps",
@@ -47,13 +64,14 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--repeats and --rounds must be >= 1")
     if args.warm_steps < 0:
         p.error("--warm-steps must be >= 0")
+    if args.reuse != "off" and args.warm_steps < 1:
+        p.error("--reuse on/both needs --warm-steps >= 1 (a state with a prediction)")
 
     import jax
     import jax.numpy as jnp
 
     import into_jax
     import tasks
-    from into_jax.controller import PlanState
     from into_jax.ilqg import make_params
     from into_jax.rollout import rollout_batch
 
@@ -67,12 +85,14 @@ def main(argv: list[str] | None = None) -> int:
     onoff = {"on": [True], "off": [False], "both": [False, True]}
     searches = ["parallel", "backtracking"] if args.line_search == "both" else [args.line_search]
     settings = [
-        (cand, merge, ls)
+        (cand, merge, ls, reuse)
         for cand in onoff[args.candidates]
         for merge in onoff[args.merged]
         for ls in searches
+        for reuse in onoff[args.reuse]
     ]
-    for cand, merge, ls in settings:
+    controllers = {}
+    for cand, merge, ls, reuse in settings:
         ctrl = into_jax.sampler_controller(
             task,
             num_samples=K,
@@ -82,28 +102,42 @@ def main(argv: list[str] | None = None) -> int:
             noise_sigma=hp["noise_sigma"],
             candidates=cand,
             merge_rollouts=merge,
+            reuse_nominal=reuse,
             ilqg=make_params(line_search=ls),
         )
-        fn = jax.jit(lambda U, x, key, c=ctrl: c.step(PlanState(U), x, key)[:2])
+        fn = jax.jit(lambda state, x, key, c=ctrl: _step(c, state, x, key))
         name = f"InTO step, candidates={cand}, merged={merge}"
         name += f", {ls}" if len(searches) > 1 else ""
+        name += f", reuse={reuse}" if args.reuse == "both" else ""
         t0 = time.perf_counter()
-        variants[name] = fn.lower(U, x, key).compile()
+        variants[name] = fn.lower(ctrl.init(U), x, key).compile()
+        controllers[name] = ctrl
         print(f"{name}: compile {time.perf_counter() - t0:.1f} s", flush=True)
+    states = {n: c.init(U) for n, c in controllers.items()}
     if args.warm_steps:
         # A state and plan from the closed loop (mid-task), not the cold start: the
         # line search accepts alpha = 1 there more often than at x0 with a zero plan.
+        # The first variant runs all but the last step; each variant runs the last one
+        # itself, so that its state carries its own prediction (reuse_nominal).
         first, plant = next(iter(variants.values())), jax.jit(task.step)
-        for i in range(args.warm_steps):
-            u, state = first(U, x, jax.random.fold_in(key, i))
-            U, x = state.U, plant(x, u)
+        state = next(iter(states.values()))
+        for i in range(args.warm_steps - 1):
+            u, state, _ = first(state, x, jax.random.fold_in(key, i))
+            x = plant(x, u)
+        last = jax.random.fold_in(key, args.warm_steps - 1)
+        for n, c in controllers.items():
+            u, states[n], _ = variants[n](c.init(state.U), x, last)
+        x = plant(x, u)
         print(f"timing at the state after {args.warm_steps} closed-loop steps: x = {x}")
+        for n in controllers:
+            reused = bool(variants[n](states[n], x, key)[2])
+            print(f"{n}: the timed step reuses the predicted nominal: {reused}")
     V = jnp.zeros((K, task.horizon, task.nu))
     roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost)
     variants[f"rollout of K = {K}"] = roll.lower(V, x).compile()
 
     def args_of(name):
-        return (V, x) if name.startswith("rollout") else (U, x, key)
+        return (V, x) if name.startswith("rollout") else (states[name], x, key)
 
     times = {n: [] for n in variants}
     for n, f in variants.items():
@@ -131,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             repeats=args.repeats,
             rounds=args.rounds,
             warm_steps=args.warm_steps,
+            reuse=args.reuse,
         )
         Path(args.out).write_text(json.dumps(out, indent=1))
     return 0

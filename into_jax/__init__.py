@@ -44,7 +44,7 @@ from into_jax import (
 from into_jax.adaptive import into_adaptive
 from into_jax.cache import enable_compilation_cache
 from into_jax.cem import cem
-from into_jax.controller import Controller, PlanState, shift_plan
+from into_jax.controller import Controller, PlanState, Prediction, shift_plan
 from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
 from into_jax.ilqg import ilqg as ilqg_controller
@@ -67,6 +67,7 @@ __all__ = [
     "EpisodeResult",
     "ILQGResult",
     "PlanState",
+    "Prediction",
     "Reweighted",
     "SamplerInfo",
     "StepSamples",

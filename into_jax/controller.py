@@ -23,13 +23,37 @@ import jax.numpy as jnp
 from into_jax.checks import check_choice as check_choice
 from into_jax.checks import check_int as check_int
 from into_jax.checks import check_positive as check_positive
+from into_jax.rollout import Trajectory
 from into_jax.task import Task
 
 
+class Prediction(NamedTuple):
+    """What a controller predicts for the plan it returned (receding-horizon reuse).
+
+    Attributes:
+      trajectory: the :class:`~into_jax.rollout.Trajectory` of the returned plan (not
+        yet shifted) from the state the step planned from.
+      valid: ``trajectory`` really is that plan's rollout (``[]`` bool): the plan was
+        one of the rolled-out members, bit for bit.
+    """
+
+    trajectory: Trajectory
+    valid: jax.Array
+
+
 class PlanState(NamedTuple):
-    """Controller state: the plan ``U: [T, nu]`` that warm-starts the next step."""
+    """Controller state: the plan ``U: [T, nu]`` that warm-starts the next step.
+
+    ``prediction`` (controllers that run iLQG, unless built with
+    ``reuse_nominal=False``): the :class:`Prediction` of the plan's trajectory. Where
+    the measured state is the one it predicted, iLQG takes its nominal trajectory from
+    it (one physics step instead of a whole rollout). ``None`` (a state built as
+    ``PlanState(U)``): no reuse, and the step returns ``None`` there too, so the
+    state's structure never changes along a loop.
+    """
 
     U: jax.Array
+    prediction: Prediction | None = None
 
 
 class Controller(NamedTuple):
@@ -64,13 +88,34 @@ def shift_plan(U: jax.Array) -> jax.Array:
     return jnp.concatenate([U[1:], jnp.zeros_like(U[:1])], axis=0)
 
 
-def make_init(task: Task) -> Callable[..., PlanState]:
-    """``init(U0=None)``: a zero plan, or a checked warm start ``U0: [T, nu]``."""
+def empty_prediction(task: Task, dtype: Any = jnp.float32) -> Prediction:
+    """A :class:`Prediction` that holds nothing (``valid = False``): zeros of the shapes."""
+    T, nx, nu = task.horizon, task.nx, task.nu
+    return Prediction(
+        trajectory=Trajectory(
+            X=jnp.zeros((T + 1, nx), dtype),
+            U=jnp.zeros((T, nu), dtype),
+            running_costs=jnp.zeros((T,), dtype),
+            terminal_cost=jnp.zeros((), dtype),
+            contact_costs=jnp.zeros((T,), dtype),
+            features=jnp.zeros((T, *task.feature_shape), task.feature_dtype),
+        ),
+        valid=jnp.zeros((), bool),
+    )
+
+
+def make_init(task: Task, predict: bool = False) -> Callable[..., PlanState]:
+    """``init(U0=None)``: a zero plan, or a checked warm start ``U0: [T, nu]``.
+
+    ``predict``: the state carries an empty :class:`Prediction` (see :class:`PlanState`).
+    """
 
     def init(U0: Any = None) -> PlanState:
         if U0 is None:
-            return PlanState(U=jnp.zeros((task.horizon, task.nu), jnp.float32))
-        task.check_plan(U0, "U0")
-        return PlanState(U=task.clip_controls(jnp.asarray(U0)))
+            U = jnp.zeros((task.horizon, task.nu), jnp.float32)
+        else:
+            task.check_plan(U0, "U0")
+            U = task.clip_controls(jnp.asarray(U0))
+        return PlanState(U=U, prediction=empty_prediction(task, U.dtype) if predict else None)
 
     return init

@@ -33,8 +33,8 @@ import numpy as np
 from into_jax import derivatives as derivatives_lib
 from into_jax import lqr
 from into_jax.checks import check_choice, check_int, check_positive
-from into_jax.controller import Controller, PlanState, make_init, shift_plan
-from into_jax.rollout import Trajectory, rollout, rollout_feedback
+from into_jax.controller import Controller, PlanState, Prediction, make_init, shift_plan
+from into_jax.rollout import Trajectory, rollout, rollout_feedback, shift_rollout
 from into_jax.task import Task
 
 # The authors' line-search steps: alpha_j = 1.1^(-j^2), j = 0..9.
@@ -61,6 +61,8 @@ class ILQGResult(NamedTuple):
       trajectory: the :class:`~into_jax.rollout.Trajectory` of ``U`` (states, costs
         and contact terms, so its inference cost needs no second rollout).
       nominal: the trajectory of the (clipped) warm start.
+      nominal_reused: ``nominal`` came from the previous step's prediction
+        (``solve(..., nominal=...)`` with ``reused``), not from a rollout of its own.
       extra: trajectories of the open-loop plans passed as ``solve(..., extra=V)``,
         rolled out in the same batch as the line search (``None`` without them).
     """
@@ -83,6 +85,7 @@ class ILQGResult(NamedTuple):
     trajectory: Trajectory
     nominal: Trajectory
     extra: Trajectory | None = None
+    nominal_reused: jax.Array | bool = False
 
 
 class ILQGParams(NamedTuple):
@@ -217,6 +220,8 @@ def solve(
     U: jax.Array,
     params: ILQGParams | None = None,
     extra: jax.Array | None = None,
+    nominal: Trajectory | None = None,
+    nominal_reused: jax.Array | bool = False,
 ) -> ILQGResult:
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
@@ -231,6 +236,10 @@ def solve(
         ``len(alphas) + M`` (or ``1 + M``) rollouts instead of two
         sequential batches; their trajectories are ``result.extra``. (With
         ``iterations > 1`` every iteration rolls them out again; the last one is kept.)
+      nominal: the trajectory of the warm start (of ``U`` clipped, from ``x0``), where the
+        caller has it (:func:`nominal_trajectory`); ``None``: rolled out here.
+      nominal_reused: recorded as ``result.nominal_reused`` (whether ``nominal`` was
+        predicted rather than simulated).
 
     Returns:
       An :class:`ILQGResult`. ``U`` is always finite: a step whose rollout is not
@@ -245,8 +254,8 @@ def solve(
     lower, upper = task.u_lower.astype(dtype), task.u_upper.astype(dtype)
     alphas = jnp.asarray(params.alphas, dtype)
 
-    U = jnp.clip(jnp.where(jnp.isfinite(U), U, 0.0).astype(dtype), lower, upper)
-    traj = rollout(task, x0, U)
+    U = clip_plan(task, U, dtype)
+    traj = rollout(task, x0, U) if nominal is None else nominal
 
     def _batch(plans):
         return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, plans)
@@ -432,7 +441,47 @@ def solve(
         trajectory=s.traj,
         nominal=traj,
         extra=s.extra,
+        nominal_reused=jnp.asarray(nominal_reused, bool),
     )
+
+
+def clip_plan(task: Task, U: jax.Array, dtype) -> jax.Array:
+    """The warm start iLQG plans from: ``U`` in ``dtype``, non-finite entries 0, clipped."""
+    lower, upper = task.u_lower.astype(dtype), task.u_upper.astype(dtype)
+    return jnp.clip(jnp.where(jnp.isfinite(U), U, 0.0).astype(dtype), lower, upper)
+
+
+# How close the measured state must be to the predicted one for the prediction to be
+# reused: rounding of the same physics step in two compiled contexts, not model error.
+REUSE_RTOL, REUSE_ATOL = 1e-5, 1e-6
+
+
+def nominal_trajectory(
+    task: Task, x: jax.Array, U: jax.Array, prediction: Prediction
+) -> tuple[Trajectory, jax.Array]:
+    """iLQG's nominal trajectory for the warm start ``U`` from ``x``, and whether the
+    previous step's ``prediction`` supplied it (``[]`` bool).
+
+    The prediction is reused where it is ``valid``, ``U`` (clipped) is its plan shifted
+    (``U[:-1] == prediction.trajectory.U[1:]``, bit for bit) and ``x`` is the state it
+    predicted (``prediction.trajectory.X[1]``, to ``REUSE_RTOL``/``REUSE_ATOL``: the
+    plant is the same physics step). Then one step is simulated instead of ``T``
+    (:func:`into_jax.rollout.shift_rollout`); otherwise the whole rollout.
+    """
+    U = clip_plan(task, U, x.dtype)
+    prev = prediction.trajectory
+    x_pred = prev.X[1].astype(x.dtype)
+    close = jnp.all(jnp.abs(x - x_pred) <= REUSE_ATOL + REUSE_RTOL * jnp.abs(x))
+    same_plan = jnp.all(U[:-1] == prev.U[1:].astype(x.dtype))
+    reuse = jnp.asarray(prediction.valid, bool) & close & same_plan
+    return shift_rollout(task, x, U, prev, reuse), reuse
+
+
+def predict(trajectory: Trajectory, plan: jax.Array) -> Prediction:
+    """The :class:`Prediction` of ``plan`` from a rolled-out ``trajectory``: valid where
+    ``trajectory.U`` is ``plan`` bit for bit and its states are finite."""
+    valid = jnp.all(trajectory.U == plan) & jnp.all(jnp.isfinite(trajectory.X))
+    return Prediction(trajectory=trajectory, valid=valid)
 
 
 class ILQGInfo(NamedTuple):
@@ -445,6 +494,7 @@ class ILQGInfo(NamedTuple):
     accepted: jax.Array
     backward_pass_ok: jax.Array
     nonfinite: jax.Array
+    nominal_reused: jax.Array | bool = False
 
     @property
     def guard(self) -> jax.Array:
@@ -461,22 +511,38 @@ class ILQGInfo(NamedTuple):
             accepted=r.accepted,
             backward_pass_ok=r.backward_pass_ok,
             nonfinite=r.nonfinite,
+            nominal_reused=r.nominal_reused,
         )
 
 
-def ilqg(task: Task, **hyperparameters) -> Controller:
+def ilqg(task: Task, *, reuse_nominal: bool = True, **hyperparameters) -> Controller:
     """The iLQG MPC controller: each step runs :func:`solve` from the shifted plan.
 
     Keyword arguments are those of :func:`make_params` (``iterations=1``, ``mu_init``,
-    ``mu_min``, ``mu_max``, ``mu_factor``, ``alphas``, ``tol``, ``z_min``).
+    ``mu_min``, ``mu_max``, ``mu_factor``, ``alphas``, ``tol``, ``z_min``, ...).
+
+    ``reuse_nominal`` (a speed switch; results equal to rounding): the state carries the
+    trajectory of the returned plan (:class:`~into_jax.controller.Prediction`), and the
+    next step takes its nominal trajectory from it where the plant did what the model
+    predicted (:func:`nominal_trajectory`): one rollout per step instead of two.
     """
     params = make_params(**hyperparameters)
+    if not isinstance(reuse_nominal, bool):
+        raise TypeError(f"reuse_nominal: expected a bool, got {reuse_nominal!r}")
 
     def step(state: PlanState, x: jax.Array, key: jax.Array):
         del key  # deterministic
         task.check_state(x)
         task.check_plan(state.U, "state.U")
-        result = solve(task, x, state.U.astype(x.dtype), params)
-        return result.U[0], PlanState(U=shift_plan(result.U)), ILQGInfo.of(result)
+        U = state.U.astype(x.dtype)
+        if state.prediction is None:
+            result = solve(task, x, U, params)
+            return result.U[0], PlanState(U=shift_plan(result.U)), ILQGInfo.of(result)
+        nominal, reused = nominal_trajectory(task, x, U, state.prediction)
+        result = solve(task, x, U, params, nominal=nominal, nominal_reused=reused)
+        next_state = PlanState(
+            U=shift_plan(result.U), prediction=predict(result.trajectory, result.U)
+        )
+        return result.U[0], next_state, ILQGInfo.of(result)
 
-    return Controller(make_init(task), step)
+    return Controller(make_init(task, predict=reuse_nominal), step)

@@ -81,6 +81,51 @@ def rollout_batch(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
     return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, U)
 
 
+def shift_rollout(
+    task: Task, x0: jax.Array, U: jax.Array, previous: Trajectory, reuse
+) -> Trajectory:
+    """The rollout of ``U: [T, nu]`` from ``x0``, reusing ``previous`` where ``reuse`` holds.
+
+    Receding horizon: ``previous`` is the trajectory of the last step's plan from the
+    last state; ``U`` is that plan shifted (``U[:-1] == previous.U[1:]``) and ``x0``
+    the state it reached (``x0 == previous.X[1]``). Then states ``2..T`` of ``previous``
+    are this rollout's ``1..T-1``, and only the appended last control needs simulating:
+    one step instead of ``T``. ``reuse`` (a bool ``[]``, possibly traced) says whether
+    that holds; where it does not, all ``T`` steps are simulated. One loop serves both
+    (a ``while_loop`` from step ``T - 1`` or ``0``), so the program holds one copy of the
+    physics step, and under ``vmap`` the loop runs the longest member's trips.
+
+    The caller checks the conditions (:func:`into_jax.ilqg.nominal_trajectory`); the
+    running costs are recomputed from the states (``x0`` itself, not ``previous.X[1]``).
+    """
+    T = U.shape[0]
+    reuse = jnp.asarray(reuse, bool)
+    X = jnp.concatenate([x0[None], previous.X[2:], previous.X[-1:]], axis=0).astype(x0.dtype)
+    X = jnp.where(reuse, X, jnp.zeros_like(X).at[0].set(x0))
+    contact = jnp.concatenate([previous.contact_costs[1:], previous.contact_costs[-1:]])
+    features = jnp.concatenate([previous.features[1:], previous.features[-1:]], axis=0)
+
+    def body(t, c):
+        X, contact, features = c
+        x_next, feats = task.step_with_data(X[t], U[t])
+        return (
+            X.at[t + 1].set(x_next),
+            contact.at[t].set(task.contact_cost(x_next, feats).astype(contact.dtype)),
+            features.at[t].set(feats.astype(features.dtype)),
+        )
+
+    start = jnp.where(reuse, T - 1, 0)
+    X, contact, features = jax.lax.fori_loop(start, T, body, (X, contact, features))
+    return Trajectory(
+        X=X,
+        U=U,
+        running_costs=jax.vmap(task.running_cost)(X[:-1], U),
+        terminal_cost=task.terminal_cost(X[-1]),
+        contact_costs=contact,
+        features=features,
+    )
+
+
 def rollout_feedback(
     task: Task,
     x0: jax.Array,

@@ -111,6 +111,8 @@ class StepSamples(NamedTuple):
       lambda_, k, beta: the settings the weights were computed with (``k`` is 0
         where ``ilqg_valid`` is false; ``beta`` includes ``beta_factor``).
       info: the step's :class:`SamplerInfo`.
+      prediction: the :class:`~into_jax.controller.Prediction` of ``plan`` for the next
+        step (``None`` where the state carried none).
     """
 
     x: jax.Array
@@ -134,6 +136,7 @@ class StepSamples(NamedTuple):
     k: jax.Array
     beta: jax.Array
     info: SamplerInfo
+    prediction: Any = None
 
 
 def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
@@ -204,6 +207,7 @@ def sampler_controller(
     adapt_beta: bool = True,
     beta_max_factor: float = 1e3,
     merge_rollouts: bool = True,
+    reuse_nominal: bool = True,
 ) -> Controller:
     """The general sampling controller that MPPI, InTO and naive are made of.
 
@@ -281,6 +285,9 @@ def sampler_controller(
     if not isinstance(merge_rollouts, bool):
         raise TypeError(f"merge_rollouts: expected a bool, got {merge_rollouts!r}")
     merged = merge_rollouts and use_ilqg and not around_ilqg
+    if not isinstance(reuse_nominal, bool):
+        raise TypeError(f"reuse_nominal: expected a bool, got {reuse_nominal!r}")
+    predicting = reuse_nominal and use_ilqg
     num_rolled = num_samples - (num_candidates if candidates is True else 0)
 
     def explain(state: PlanState, x: jax.Array, key: jax.Array) -> StepSamples:
@@ -290,11 +297,16 @@ def sampler_controller(
         dtype = x.dtype
         one = jnp.ones((), dtype)
         hessian_c = jnp.zeros((task.horizon, task.nu, task.nu), dtype)
+        nominal = {}
+        if use_ilqg and state.prediction is not None:
+            nominal_traj, reused = ilqg_lib.nominal_trajectory(task, x, U_prev, state.prediction)
+            nominal = dict(nominal=nominal_traj, nominal_reused=reused)
         if merged:
             V = sampler.sample_controls(key, U_prev, noise, num_samples, task)
-            result = ilqg_lib.solve(task, x, U_prev, params, extra=V[num_samples - num_rolled :])
+            extra = V[num_samples - num_rolled :]
+            result = ilqg_lib.solve(task, x, U_prev, params, extra=extra, **nominal)
         elif use_ilqg:
-            result = ilqg_lib.solve(task, x, U_prev, params)
+            result = ilqg_lib.solve(task, x, U_prev, params, **nominal)
         if use_ilqg:
             hessian_c, valid_c = ilqg_precision(result, 1.0, covariance)
             k_eff = jnp.where(valid_c, k, 0.0) if k_on else 0.0
@@ -365,6 +377,16 @@ def sampler_controller(
         plan = jnp.where(out.valid, out.U, backup)
         plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
         chex.assert_shape(plan, U_prev.shape)
+        prediction = None
+        if nominal:
+            # The plan's own trajectory, where the plan is the heaviest sample (one-hot
+            # weights) or iLQG's plan (the fallback), bit for bit; else none is valid.
+            heaviest = jax.tree.map(lambda a: a[jnp.argmax(out.weights)], trajs)
+            from_sample = jnp.all(heaviest.U == plan)
+            traj = jax.tree.map(
+                lambda a, b: jnp.where(from_sample, a, b), heaviest, result.trajectory
+            )
+            prediction = ilqg_lib.predict(traj, plan)
         info = SamplerInfo(
             weights=out.weights,
             ess=out.ess,
@@ -400,10 +422,11 @@ def sampler_controller(
             k=jnp.asarray(k_eff, dtype),
             beta=jnp.asarray(beta_eff, dtype),
             info=info,
+            prediction=prediction,
         )
 
     def step(state: PlanState, x: jax.Array, key: jax.Array):
         s = explain(state, x, key)
-        return s.u, PlanState(U=s.next_U), s.info
+        return s.u, PlanState(U=s.next_U, prediction=s.prediction), s.info
 
-    return Controller(make_init(task), step, explain)
+    return Controller(make_init(task, predict=predicting), step, explain)

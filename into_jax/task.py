@@ -315,6 +315,8 @@ class Task:
         if not isinstance(feats, jax.ShapeDtypeStruct) or feats.ndim != 1:
             shape = getattr(feats, "shape", type(feats).__name__)
             raise ValueError(f"contact_features: must return a 1-D array, returned shape {shape}")
+        # The shape [nf] and dtype of the contact features (empty controller states).
+        self.feature_shape, self.feature_dtype = tuple(feats.shape), feats.dtype
         _check_scalar_fn(
             self.contact_cost, "contact_cost", x, jax.ShapeDtypeStruct(feats.shape, feats.dtype)
         )
