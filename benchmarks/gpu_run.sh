@@ -4,6 +4,8 @@
 #   bash benchmarks/gpu_run.sh prepare      # here, once: saved lqr.py revisions in .ab/
 #   bash benchmarks/gpu_run.sh perf         # on the card: perf, ab_merge, ab_lqr (~9 min)
 #   bash benchmarks/gpu_run.sh push [S] [M] # on the card: push_object table, S s, methods M
+#   bash benchmarks/gpu_run.sh reuse TASK   # on the card: reuse_nominal A/B (ab_merge)
+#   bash benchmarks/gpu_run.sh flags        # on the card: XLA command-buffer flags A/B
 #
 # The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (see the
 # device notes in PERF.md), installed once per machine into /tmp/site. Outputs go to
@@ -47,8 +49,36 @@ push)
   echo "push rc=$?"; tail -20 "$OUT/push.log"
   tar czf "$OUT/table_gpu_push.tgz" -C /tmp/tab table_gpu_push
   ;;
+reuse)
+  # iLQG's nominal from the previous step's prediction, against a rollout of its own,
+  # at a closed-loop state (PERF.md section 15).
+  timeout "${3:-240}" python3 -m benchmarks.ab_merge --task "${2:-cartpole}" --candidates on \
+    --merged on --reuse both --warm-steps 50 --repeats 20 --rounds 5 \
+    --out "$OUT/ab_reuse_gpu_${2:-cartpole}.json" > "$OUT/reuse_${2:-cartpole}.log" 2>&1
+  echo "reuse rc=$?"; grep -v -i warn "$OUT/reuse_${2:-cartpole}.log" | tail -12
+  ;;
+flags)
+  # XLA's command buffers (CUDA graphs): what this XLA offers, then the InTO step and
+  # the bare rollout under each setting, one process each (PERF.md section 15).
+  XLA_FLAGS=--help timeout 60 python3 -c "import jax; jax.numpy.zeros(1)" > /tmp/xla_help.txt 2>&1
+  grep -i -E -A3 'command_buffer|graph_min|graph_enable|graph_level' /tmp/xla_help.txt \
+    > "$OUT/xla_command_buffer_flags.txt"
+  head -c 4000 "$OUT/xla_command_buffer_flags.txt"
+  for v in default off plus min1; do
+    case $v in
+    default) f="" ;;
+    off) f="--xla_gpu_enable_command_buffer=" ;;
+    plus) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" ;;
+    min1) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL --xla_gpu_graph_min_graph_size=1" ;;
+    esac
+    XLA_FLAGS="$f" timeout "${2:-100}" python3 -m benchmarks.ab_merge --task cartpole \
+      --candidates on --merged on --reuse on --warm-steps 20 --repeats 20 --rounds 3 \
+      --out "$OUT/ab_flags_$v.json" > "$OUT/flags_$v.log" 2>&1
+    echo "flags $v ($f) rc=$?"; grep -v -i warn "$OUT/flags_$v.log" | tail -3
+  done
+  ;;
 *)
-  echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push [seconds] [methods]" >&2
+  echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push|reuse|flags [...]" >&2
   exit 2
   ;;
 esac
