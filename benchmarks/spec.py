@@ -274,7 +274,12 @@ def method_pairs(parser, task_names, specs, task_over, method_over) -> list[Pair
 # the recorded settings, so that the folders recorded before them keep their
 # fingerprints (and ``--resume`` on them still finds their pairs done). Set to any
 # value explicitly, they are recorded as usual.
-ADDED_LATER: dict[str, Any] = {"line_search": "parallel", "derivatives": "jacfwd", "fd_eps": 1e-3}
+ADDED_LATER: dict[str, Any] = {
+    "line_search": "parallel",
+    "derivatives": "jacfwd",
+    "fd_eps": 1e-3,
+    "reuse_nominal": True,  # the iLQG controller's speed switch (results the same)
+}
 
 
 def method_defaults(method: str) -> dict[str, Any]:

@@ -295,6 +295,7 @@ class Task:
                 )
         # Any method names: the registry (into_jax.methods) owns the list of methods.
         self.defaults = {m: dict(d) for m, d in (defaults or {}).items()}
+        self._jitted_step = jax.jit(self._physics_step)  # see step_with_data
         self._check_functions()
 
     def _vector(self, value: Any, arg: str) -> jax.Array:
@@ -333,19 +334,26 @@ class Task:
             raise ValueError(f"failure: must return a scalar bool, returned shape {out.shape}")
 
     # Dynamics -----------------------------------------------------------------
-    def step_with_data(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """One control step: ``(x [nx], u [nu]) -> (x_next [nx], features [nf])``."""
+    def _physics_step(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
         x_next, data = dynamics.control_step(
             self.model, self.template, self.layout, self.n_substeps, x, u
         )
         return x_next.astype(x.dtype), self.contact_features(data)
 
+    def step_with_data(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """One control step: ``(x [nx], u [nu]) -> (x_next [nx], features [nf])``.
+
+        The MJX step is traced once per task and dtype (a ``jax.jit`` of it, cached):
+        every call site of a controller's program (rollouts, the line-search batch,
+        ``jacfwd``, the plant) reuses that trace, and ``vmap``/``jvp`` transform its
+        jaxpr instead of tracing MJX again. That cut an InTO step's tracing by about
+        30 % on the CPU (PERF.md section 15), with the same results.
+        """
+        return self._jitted_step(x, u)
+
     def step(self, x: jax.Array, u: jax.Array) -> jax.Array:
         """One control step ``f(x, u)``: ``[nx], [nu] -> [nx]``."""
-        x_next, _ = dynamics.control_step(
-            self.model, self.template, self.layout, self.n_substeps, x, u
-        )
-        return x_next.astype(x.dtype)
+        return self.step_with_data(x, u)[0]
 
     def clip_controls(self, u: jax.Array) -> jax.Array:
         return jnp.clip(u, self.u_lower.astype(u.dtype), self.u_upper.astype(u.dtype))
