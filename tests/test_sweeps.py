@@ -210,7 +210,11 @@ def test_merged_rollouts_give_the_same_step(task, candidates):
         merged, separate = fast_jit(lambda f: both(f))(jnp.asarray(True))
     else:
         merged, separate = fast_jit(lambda: both(candidates))()
-    np.testing.assert_allclose(merged.V, separate.V, rtol=0, atol=0)
+    # The noisy samples are the same draws, bit for bit; the candidate slots hold
+    # u_iLQG, iLQG's output, held to iLQG's tolerance (the last line).
+    noisy = 2 if candidates else 0
+    np.testing.assert_allclose(merged.V[noisy:], separate.V[noisy:], rtol=0, atol=0)
+    np.testing.assert_allclose(merged.V, separate.V, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(merged.X, separate.X, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(merged.costs, separate.costs, rtol=1e-5)
     np.testing.assert_allclose(merged.weights, separate.weights, rtol=1e-4, atol=1e-7)
