@@ -5,7 +5,8 @@
 #   bash benchmarks/gpu_run.sh perf         # on the card: perf, ab_merge, ab_lqr (~9 min)
 #   bash benchmarks/gpu_run.sh push [S] [M] # on the card: push_object table, S s, methods M
 #   bash benchmarks/gpu_run.sh reuse TASK   # on the card: reuse_nominal A/B (ab_merge)
-#   bash benchmarks/gpu_run.sh flags        # on the card: XLA command-buffer flags A/B
+#   bash benchmarks/gpu_run.sh flags [S] [V] # on the card: XLA command-buffer flags A/B
+#   bash benchmarks/gpu_run.sh boxqp        # on the card: box QP while loop vs unrolled
 #
 # The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (see the
 # device notes in PERF.md), installed once per machine into /tmp/site. Outputs go to
@@ -16,6 +17,11 @@ case "${1:-}" in
 prepare)
   mkdir -p .ab
   for rev in 4f84b4e 438b267; do git show "$rev:into_jax/lqr.py" > ".ab/lqr_$rev.py"; done
+  cp into_jax/lqr.py .ab/lqr_while.py
+  for n in 2 8; do
+    sed "s/^BOX_QP_UNROLL: int | None = None/BOX_QP_UNROLL: int | None = $n/" into_jax/lqr.py \
+      > ".ab/lqr_unroll$n.py"
+  done
   exit 0
   ;;
 esac
@@ -64,7 +70,7 @@ flags)
   grep -i -E -A3 'command_buffer|graph_min|graph_enable|graph_level' /tmp/xla_help.txt \
     > "$OUT/xla_command_buffer_flags.txt"
   head -c 4000 "$OUT/xla_command_buffer_flags.txt"
-  for v in default off plus min1; do
+  for v in ${3:-default off plus min1}; do
     case $v in
     default) f="" ;;
     off) f="--xla_gpu_enable_command_buffer=" ;;
@@ -76,6 +82,14 @@ flags)
       --out "$OUT/ab_flags_$v.json" > "$OUT/flags_$v.log" 2>&1
     echo "flags $v ($f) rc=$?"; grep -v -i warn "$OUT/flags_$v.log" | tail -3
   done
+  ;;
+boxqp)
+  # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the
+  # backward pass (ab_lqr; the .ab/ copies come from `prepare`).
+  timeout "${2:-90}" python3 -m benchmarks.ab_lqr \
+    --revs .ab/lqr_while.py,.ab/lqr_unroll2.py,.ab/lqr_unroll8.py --repeats 20 --rounds 5 \
+    --out "$OUT/ab_boxqp_gpu.json" > "$OUT/boxqp.log" 2>&1
+  echo "boxqp rc=$?"; grep -v -i warn "$OUT/boxqp.log" | tail -8
   ;;
 *)
   echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push|reuse|flags [...]" >&2

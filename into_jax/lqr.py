@@ -35,6 +35,11 @@ from into_jax import small_linalg
 from into_jax.derivatives import CostDerivatives
 
 BOX_QP_ITERATIONS = 8
+# None: the box QP is a while loop with an early exit (its trip count is data-dependent,
+# which on a GPU costs a device-to-host copy of the condition per trip). An int n: n
+# unrolled iterations, each a no-op once the QP is solved (the same iterates as the
+# while loop wherever it stops within n trips). A GPU A/B knob (PERF.md section 15).
+BOX_QP_UNROLL: int | None = None
 # Projected line search of the box QP: steps 1, 1/2, ..., 1/64 and 0 (stay).
 _BOX_QP_STEPS = jnp.array([1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.015625, 0.0])
 
@@ -142,11 +147,20 @@ def _box_qp(H, g, lower, upper, x0):
         return i + 1, x_new, clamped_new, done
 
     x = jnp.clip(x0, lower, upper)
-    # A while loop with a fixed maximum trip count: same iterates as the former
-    # fixed 8-iteration fori_loop up to the early exit (under vmap it runs until
-    # every member is done, selecting per member).
     init = (jnp.zeros((), jnp.int32), x, clamped_set(x), jnp.zeros((), bool))
-    iterations, x, clamped, _ = jax.lax.while_loop(cond, body, init)
+    if BOX_QP_UNROLL is None:
+        # A while loop with a fixed maximum trip count: same iterates as the former
+        # fixed 8-iteration fori_loop up to the early exit (under vmap it runs until
+        # every member is done, selecting per member).
+        iterations, x, clamped, _ = jax.lax.while_loop(cond, body, init)
+    else:
+        carry = init
+        for _ in range(min(BOX_QP_UNROLL, BOX_QP_ITERATIONS)):
+            done = carry[3]
+            carry = jax.tree.map(
+                lambda new, old, done=done: jnp.where(done, old, new), body(carry), carry
+            )
+        iterations, x, clamped, _ = carry
     free = ~clamped
     return x, free, _masked_cholesky(H, free), iterations
 

@@ -87,6 +87,32 @@ def test_box_qp_matches_bruteforce_and_unconstrained_newton():
     assert bool(free[1]) and not bool(free[0])  # x0 hits its upper bound
 
 
+@pytest.mark.parametrize("unroll", [8, 2])
+def test_unrolled_box_qp_equals_the_while_loop(monkeypatch, unroll):
+    """``BOX_QP_UNROLL = n``: n masked iterations give the while loop's iterates wherever
+    it stops within n trips (bit for bit), on random QPs with and without active bounds."""
+    rng = np.random.default_rng(0)
+    cases = []
+    for _ in range(40):
+        M = rng.normal(size=(3, 3))
+        cases.append((M @ M.T + 0.1 * np.eye(3), rng.normal(size=3) * 3))
+    H = jnp.asarray(np.stack([c[0] for c in cases]), jnp.float32)
+    g = jnp.asarray(np.stack([c[1] for c in cases]), jnp.float32)
+    lo, hi = -jnp.ones(3), jnp.ones(3)
+
+    def solve(H, g):
+        return lqr._box_qp(H, g, lo, hi, jnp.zeros(3))
+
+    ref = jax.jit(jax.vmap(solve))(H, g)
+    monkeypatch.setattr(lqr, "BOX_QP_UNROLL", unroll)
+    got = jax.jit(jax.vmap(solve))(H, g)
+    within = np.asarray(ref[3]) <= unroll
+    assert within.sum() >= 10 and np.any(np.asarray(ref[3])[within] >= 2)  # bounds active
+    for a, b in zip(ref[:3], got[:3], strict=True):
+        np.testing.assert_array_equal(np.asarray(a)[within], np.asarray(b)[within])
+    np.testing.assert_array_equal(np.asarray(got[3])[within], np.asarray(ref[3])[within])
+
+
 @pytest.fixture(scope="module")
 def cartpole_solve():
     import tasks
