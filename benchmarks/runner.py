@@ -230,6 +230,7 @@ def episode_records(
             success=bool(result.success[i]),
             steps=n,
             guard_steps=int(result.guard_steps[i]),
+            nominal_reused_steps=int(result.nominal_reused_steps[i]),
             plant_nonfinite=bool(result.plant_nonfinite[i]),
             failed=bool(result.failed[i]),
             **weight_diagnostics(result.diagnostics, i, n),

@@ -69,6 +69,8 @@ class EpisodeResult(NamedTuple):
         budget, counting cost, but cannot succeed).
       steps: control steps run (until completion, or ``N``).
       guard_steps: steps where a NaN guard fired (derivatives, samples or plant).
+      nominal_reused_steps: steps where iLQG took its nominal trajectory from the
+        previous step's prediction (``reuse_nominal``; 0 for controllers without iLQG).
       plant_nonfinite: the plant state became non-finite and the episode stopped.
       diagnostics: :class:`StepDiagnostics` of the sampler's weights per step.
     """
@@ -83,6 +85,7 @@ class EpisodeResult(NamedTuple):
     guard_steps: jax.Array
     plant_nonfinite: jax.Array
     diagnostics: StepDiagnostics
+    nominal_reused_steps: jax.Array | int = 0
 
 
 def guard_fired(info: Any) -> jax.Array:
@@ -106,6 +109,13 @@ def guard_fired(info: Any) -> jax.Array:
     return jnp.asarray(guard, bool)
 
 
+def nominal_reused(info: Any) -> jax.Array:
+    """Whether iLQG reused the predicted nominal this step (``[]`` bool; false for
+    controllers without iLQG): ``info.nominal_reused`` or ``info.ilqg.nominal_reused``."""
+    inner = getattr(info, "ilqg", info)
+    return jnp.asarray(getattr(inner, "nominal_reused", False), bool)
+
+
 class _EpisodeCarry(NamedTuple):
     """The carry of :func:`run_episode`'s ``while_loop`` (one control step per trip).
 
@@ -114,8 +124,8 @@ class _EpisodeCarry(NamedTuple):
       state. key: the PRNG key still to split. hold: consecutive steps of success.
       done: success held for ``success_hold_steps`` (and no failure). failed:
       ``task.failure`` fired. broken: the plant state became non-finite. total: cost
-      so far. guards: steps with a guard. X, U, costs, diag: the rows of
-      :class:`EpisodeResult` filled so far.
+      so far. guards: steps with a guard. reused: steps that reused the predicted
+      nominal. X, U, costs, diag: the rows of :class:`EpisodeResult` filled so far.
     """
 
     t: jax.Array
@@ -128,6 +138,7 @@ class _EpisodeCarry(NamedTuple):
     broken: jax.Array
     total: jax.Array
     guards: jax.Array
+    reused: jax.Array
     X: jax.Array
     U: jax.Array
     costs: jax.Array
@@ -197,6 +208,7 @@ def run_episode(
         broken=jnp.zeros((), bool),
         total=jnp.zeros((), dtype),
         guards=jnp.zeros((), jnp.int32),
+        reused=jnp.zeros((), jnp.int32),
         X=jnp.zeros((N + 1, task.nx), dtype).at[0].set(x0),
         U=jnp.zeros((N, task.nu), dtype),
         costs=jnp.zeros((N,), dtype),
@@ -232,6 +244,7 @@ def run_episode(
             broken=broken,
             total=c.total + cost,
             guards=c.guards + (guard_fired(info) | broken).astype(jnp.int32),
+            reused=c.reused + nominal_reused(info).astype(jnp.int32),
             X=c.X.at[t + 1].set(x_next),
             U=c.U.at[t].set(u),
             costs=c.costs.at[t].set(cost),
@@ -255,6 +268,7 @@ def run_episode(
         guard_steps=c.guards,
         plant_nonfinite=c.broken,
         diagnostics=c.diag,
+        nominal_reused_steps=c.reused,
     )
 
 

@@ -182,6 +182,8 @@ def test_episode_records_the_diagnostics(task):
         jax.random.PRNGKey(0)
     )
     assert np.all(np.isnan(r2.diagnostics.ess)) and not np.any(r2.diagnostics.greedy)
+    # iLQG's plan is its own rollout: the second step reuses it as its nominal.
+    assert int(r2.nominal_reused_steps) == 1
 
 
 @pytest.mark.parametrize("candidates", [False, True, "traced"])
