@@ -16,8 +16,8 @@ prediction (``reuse_nominal``, :func:`into_jax.ilqg.nominal_trajectory`); that n
     python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \\
         --line-search both --warm-steps 200 \\
         --out benchmarks/results/ab_linesearch_cpu_cartpole_warm.json
-    python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \
-        --reuse both --warm-steps 200 --out benchmarks/results/ab_reuse_cpu_cartpole.json
+    python -m benchmarks.ab_merge --task cartpole --candidates on --merged on \\
+        --reuse both --warm-steps 50 --out benchmarks/results/ab_reuse_cpu_cartpole.json
 """
 
 from __future__ import annotations

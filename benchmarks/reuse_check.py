@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import into_jax
     import tasks
+    from into_jax.mpc import nominal_reused
 
     into_jax.enable_compilation_cache()
     task = tasks.get(args.task)
@@ -53,8 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             def body(carry, i):
                 state, x = carry
                 u, state, info = c.step(state, x, jax.random.fold_in(key, i))
-                inner = getattr(info, "ilqg", info)
-                return (state, task.step(x, u)), (x, u, inner.nominal_reused)
+                return (state, task.step(x, u)), (x, u, nominal_reused(info))
 
             return jax.lax.scan(body, (c.init(), x0), jnp.arange(args.steps))[1]
 

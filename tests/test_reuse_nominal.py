@@ -15,6 +15,7 @@ from linear_models import point_mass_goal_task
 import into_jax
 from into_jax import ilqg as ilqg_lib
 from into_jax.controller import PlanState, Prediction, shift_plan
+from into_jax.mpc import nominal_reused
 from into_jax.rollout import rollout, shift_rollout
 
 T = 6
@@ -46,8 +47,7 @@ def _episode(task, controller):
             state, x = carry
             u, state, info = controller.step(state, x, jax.random.fold_in(key, i))
             x_next = task.step(x, u) + plant_offset  # a plant the model does not match
-            ilqg_info = getattr(info, "ilqg", info)  # SamplerInfo holds iLQG's info
-            return (state, x_next), (x, u, ilqg_info.nominal_reused)
+            return (state, x_next), (x, u, nominal_reused(info))
 
         init = (controller.init(), X0)
         return jax.lax.scan(body, init, jnp.arange(STEPS))[1]
