@@ -4,9 +4,11 @@
 #   bash benchmarks/gpu_run.sh prepare      # here, once: saved lqr.py revisions in .ab/
 #   bash benchmarks/gpu_run.sh perf         # on the card: perf, ab_merge, ab_lqr (~9 min)
 #   bash benchmarks/gpu_run.sh push [S] [M] # on the card: push_object table, S s, methods M
-#   bash benchmarks/gpu_run.sh reuse TASK   # on the card: reuse_nominal A/B (ab_merge)
+#   bash benchmarks/gpu_run.sh reuse TASK [S] [LS] # on the card: reuse_nominal A/B (ab_merge),
+#                                           # line search LS (parallel|backtracking|both)
 #   bash benchmarks/gpu_run.sh flags [S] [V] # on the card: XLA command-buffer flags A/B
 #   bash benchmarks/gpu_run.sh boxqp        # on the card: box QP while loop vs unrolled
+#   bash benchmarks/gpu_run.sh trace [S] [P] # on the card: cold compile before/after (ab_trace)
 #
 # The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (see the
 # device notes in PERF.md), installed once per machine into /tmp/site. Outputs go to
@@ -18,6 +20,9 @@ prepare)
   mkdir -p .ab
   for rev in 4f84b4e 438b267; do git show "$rev:into_jax/lqr.py" > ".ab/lqr_$rev.py"; done
   cp into_jax/lqr.py .ab/lqr_while.py
+  # The package before the tracing changes of PERF.md section 16, for ab_trace.
+  rm -rf .ab/rev_1886822 && mkdir -p .ab/rev_1886822
+  git archive 1886822 into_jax tasks | tar x -C .ab/rev_1886822
   for n in 2 8; do
     sed "s/^BOX_QP_UNROLL: int | None = None/BOX_QP_UNROLL: int | None = $n/" into_jax/lqr.py \
       > ".ab/lqr_unroll$n.py"
@@ -59,7 +64,7 @@ reuse)
   # iLQG's nominal from the previous step's prediction, against a rollout of its own,
   # at a closed-loop state (PERF.md section 15).
   timeout "${3:-240}" python3 -m benchmarks.ab_merge --task "${2:-cartpole}" --candidates on \
-    --merged on --reuse both --warm-steps 50 --repeats 20 --rounds 5 \
+    --merged on --reuse both --line-search "${4:-parallel}" --warm-steps 50 --repeats 20 --rounds 5 \
     --out "$OUT/ab_reuse_gpu_${2:-cartpole}.json" > "$OUT/reuse_${2:-cartpole}.log" 2>&1
   echo "reuse rc=$?"; grep -v -i warn "$OUT/reuse_${2:-cartpole}.log" | tail -12
   ;;
@@ -82,6 +87,14 @@ flags)
       --out "$OUT/ab_flags_$v.json" > "$OUT/flags_$v.log" 2>&1
     echo "flags $v ($f) rc=$?"; grep -v -i warn "$OUT/flags_$v.log" | tail -3
   done
+  ;;
+trace)
+  # Cold tracing and compile of the InTO MPC step and the 2-seed episode program,
+  # before (.ab/rev_1886822) and after the tracing changes of PERF.md section 16.
+  timeout "${2:-200}" python3 -m benchmarks.ab_trace --revs .ab/rev_1886822,worktree \
+    --programs "${3:-step}" --task cartpole --method into --rounds 1 \
+    --out "$OUT/ab_trace_gpu.json" > "$OUT/trace.log" 2>&1
+  echo "trace rc=$?"; grep -v -i warn "$OUT/trace.log" | tail -8
   ;;
 boxqp)
   # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the

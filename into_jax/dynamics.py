@@ -82,8 +82,16 @@ def control_step(
     """
     data = state_to_data(template, layout, x).replace(ctrl=u.astype(template.ctrl.dtype))
 
-    def substep(d, _):
-        return mjx.step(model, d), None
+    if n_substeps == 1:
+        # No loop for one substep: under vmap a scan whose carry is the whole
+        # mjx.Data (model constants unbatched, the state batched) is batched over and
+        # over until its carry's batching settles (6 passes of the step here), which
+        # was most of a controller program's tracing.
+        data = mjx.step(model, data)
+    else:
 
-    data, _ = jax.lax.scan(substep, data, None, length=n_substeps)
+        def substep(d, _):
+            return mjx.step(model, d), None
+
+        data, _ = jax.lax.scan(substep, data, None, length=n_substeps)
     return data_to_state(data, layout), data

@@ -34,7 +34,13 @@ from into_jax import derivatives as derivatives_lib
 from into_jax import lqr
 from into_jax.checks import check_choice, check_int, check_positive
 from into_jax.controller import Controller, PlanState, Prediction, make_init, shift_plan
-from into_jax.rollout import Trajectory, rollout, rollout_feedback, shift_rollout
+from into_jax.rollout import (
+    Trajectory,
+    batched_start,
+    rollout,
+    rollout_feedback,
+    shift_rollout,
+)
 from into_jax.task import Task
 
 # The authors' line-search steps: alpha_j = 1.1^(-j^2), j = 0..9.
@@ -257,9 +263,6 @@ def solve(
     U = clip_plan(task, U, dtype)
     traj = rollout(task, x0, U) if nominal is None else nominal
 
-    def _batch(plans):
-        return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, plans)
-
     cost0 = _safe_cost(traj.smooth_cost)
     zeros_bp = lqr.BackwardPass(
         k=jnp.zeros((T, nu), dtype),
@@ -291,9 +294,12 @@ def solve(
         extra = jnp.asarray(extra, dtype)
         if extra.ndim != 3 or extra.shape[1:] != (T, nu):
             raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
+        # The shapes of one rollout, with a leading M (tracing the batch would batch
+        # the loop body once more, only for its shapes).
         init = init._replace(
             extra=jax.tree.map(
-                lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(lambda: _batch(extra))
+                lambda a: jnp.zeros((extra.shape[0], *a.shape), a.dtype),
+                jax.eval_shape(lambda: rollout(task, x0, extra[0])),
             )
         )
         # Open-loop members of the forward-pass batch: zero gains, no step.
@@ -342,14 +348,14 @@ def solve(
             zero gains) in the same batch: one sequential pass over the horizon."""
             J = alpha_j.shape[0]
             if not with_extra:
-                trajs = jax.vmap(rollout_feedback, in_axes=(None, None, None, None, None, None, 0))(
-                    task, x0, s.U, s.X, bp.K, bp.k, alpha_j
+                trajs = jax.vmap(rollout_feedback, in_axes=(None, 0, None, None, None, None, 0))(
+                    task, batched_start(x0, J), s.U, s.X, bp.K, bp.k, alpha_j
                 )
                 return trajs, None
             M = extra.shape[0]
-            both = jax.vmap(rollout_feedback, in_axes=(None, None, 0, 0, 0, 0, 0))(
+            both = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, 0, 0, 0, 0))(
                 task,
-                x0,
+                batched_start(x0, J + M),
                 jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), extra]),
                 jnp.broadcast_to(s.X, (J + M, T + 1, nx)),
                 jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), zeros_K]),

@@ -168,26 +168,8 @@ def as_state(x: Any, arg: str = "x0") -> jax.Array:
     raise TypeError(f"{arg}: expected a real-valued state, got dtype {arr.dtype}")
 
 
-def run_episode(
-    task: Task,
-    controller: Controller,
-    x0: jax.Array,
-    key: jax.Array,
-    num_steps: int | None = None,
-    U0: jax.Array | None = None,
-) -> EpisodeResult:
-    """Runs one closed-loop episode; pure and jittable (``num_steps`` is static).
-
-    Args:
-      task: the task (plant, cost and success criterion).
-      controller: any controller (``init``/``step``).
-      x0: initial state ``[nx]``.
-      key: PRNG key for the samplers.
-      num_steps: budget ``N`` of control steps (default ``task.episode_steps``).
-      U0: optional warm start ``[T, nu]``.
-    """
-    task.check_state(x0, "x0")
-    x0 = as_state(x0, "x0")
+def _num_steps(task: Task, num_steps: Any) -> int:
+    """The episode budget ``N`` (``task.episode_steps`` by default), checked."""
     if num_steps is None:
         num_steps = task.episode_steps
     if isinstance(num_steps, (bool, np.bool_)) or not isinstance(num_steps, (int, np.integer)):
@@ -195,12 +177,25 @@ def run_episode(
     N = int(num_steps)
     if N < 1:
         raise ValueError(f"num_steps: must be >= 1, got {N}")
+    return N
+
+
+def _initial_carry(
+    task: Task,
+    controller: Controller,
+    x0: jax.Array,
+    key: jax.Array,
+    N: int,
+    U0: jax.Array | None = None,
+) -> _EpisodeCarry:
+    """The loop's carry before the first control step."""
+    task.check_state(x0, "x0")
+    x0 = as_state(x0, "x0")
     dtype = x0.dtype
-    ctrl_state = controller.init(U0)
-    carry = _EpisodeCarry(
+    return _EpisodeCarry(
         t=jnp.zeros((), jnp.int32),
         x=x0,
-        ctrl=ctrl_state,
+        ctrl=controller.init(U0),
         key=key,
         hold=jnp.zeros((), jnp.int32),
         done=jnp.zeros((), bool),
@@ -219,6 +214,13 @@ def run_episode(
             prior_range=jnp.full((N,), jnp.nan, dtype),
         ),
     )
+
+
+def _episode_loop(
+    task: Task, controller: Controller, N: int, carry: _EpisodeCarry
+) -> EpisodeResult:
+    """Runs the control steps from ``carry`` until completion or the budget ``N``."""
+    dtype = carry.x.dtype
 
     def cond(c: _EpisodeCarry) -> jax.Array:
         return (c.t < N) & ~c.done & ~c.broken
@@ -272,6 +274,28 @@ def run_episode(
     )
 
 
+def run_episode(
+    task: Task,
+    controller: Controller,
+    x0: jax.Array,
+    key: jax.Array,
+    num_steps: int | None = None,
+    U0: jax.Array | None = None,
+) -> EpisodeResult:
+    """Runs one closed-loop episode; pure and jittable (``num_steps`` is static).
+
+    Args:
+      task: the task (plant, cost and success criterion).
+      controller: any controller (``init``/``step``).
+      x0: initial state ``[nx]``.
+      key: PRNG key for the samplers.
+      num_steps: budget ``N`` of control steps (default ``task.episode_steps``).
+      U0: optional warm start ``[T, nu]``.
+    """
+    N = _num_steps(task, num_steps)
+    return _episode_loop(task, controller, N, _initial_carry(task, controller, x0, key, N, U0))
+
+
 def run_episodes(
     task: Task,
     controller: Controller,
@@ -279,8 +303,17 @@ def run_episodes(
     keys: jax.Array,
     num_steps: int | None = None,
 ) -> EpisodeResult:
-    """``vmap`` of :func:`run_episode` over seeds: ``x0s: [S, nx]``, ``keys: [S, ...]``."""
-    return jax.vmap(lambda x0, key: run_episode(task, controller, x0, key, num_steps))(x0s, keys)
+    """``vmap`` of :func:`run_episode` over seeds: ``x0s: [S, nx]``, ``keys: [S, ...]``.
+
+    The same results as ``jax.vmap(run_episode)``. The loop's carry enters the
+    ``vmap`` batched in every leaf (``out_axes=0`` broadcasts the seed-independent
+    ones, such as the controller's initial plan): a carry that starts unbatched and
+    comes out batched makes JAX batch the whole loop body twice (the batching rule of
+    ``while_loop`` iterates to a fixed point), which doubled this program's tracing.
+    """
+    N = _num_steps(task, num_steps)
+    carry = jax.vmap(lambda x0, key: _initial_carry(task, controller, x0, key, N))(x0s, keys)
+    return jax.vmap(lambda c: _episode_loop(task, controller, N, c))(carry)
 
 
 def seed_inputs(task: Task, seeds: Any) -> tuple[jax.Array, jax.Array]:

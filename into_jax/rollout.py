@@ -76,9 +76,20 @@ def rollout(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
     return simulate(task, x0, lambda t, x: U[t], U.shape[0])
 
 
+def batched_start(x0: jax.Array, K: int) -> jax.Array:
+    """``x0 [nx]`` broadcast to ``[K, nx]``, for a ``vmap`` with ``in_axes=0``.
+
+    Why: ``vmap`` of a ``lax.scan`` whose carry starts unbatched (one shared ``x0``)
+    but comes out batched makes JAX batch the whole loop body twice (its batching rule
+    iterates to a fixed point of which carries are batched). With the start batched,
+    once is enough: the traced program is the same, its tracing about half as long.
+    """
+    return jnp.broadcast_to(x0, (K, *x0.shape))
+
+
 def rollout_batch(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
     """``vmap`` of :func:`rollout` over plans ``U: [K, T, nu]``; fields gain a leading ``K``."""
-    return jax.vmap(rollout, in_axes=(None, None, 0))(task, x0, U)
+    return jax.vmap(rollout, in_axes=(None, 0, 0))(task, batched_start(x0, U.shape[0]), U)
 
 
 def shift_rollout(
