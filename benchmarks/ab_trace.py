@@ -6,9 +6,9 @@
 
 Each revision's package is a ``git archive`` of it in a temporary folder (``worktree``:
 this checkout as it is on disk; a folder: its ``into_jax`` and ``tasks``, for machines
-without ``.git``, made by ``bash benchmarks/gpu_run.sh prepare``). Every measurement runs in a process of its own with
-the persistent compilation cache off, so every compile is cold; the order of the
-revisions alternates over ``--rounds``. Programs:
+without ``.git``, made by ``bash benchmarks/gpu_run.sh prepare``). Every measurement
+runs in a process of its own with the persistent compilation cache off, so every
+compile is cold; the order of the revisions alternates over ``--rounds``. Programs:
 
 * ``step``: :func:`into_jax.make_mpc_step` at ``x0`` (the controller's step and the
   plant step);

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from fast_compile import fast_jit
 from linear_models import POINT_MASS_XML, point_mass_goal_task
+from mujoco import mjx
 
 import into_jax
 from into_jax import dynamics
-from mujoco import mjx
 
 GOAL = jnp.array([0.5, -0.3, 0.0, 0.0])
 
