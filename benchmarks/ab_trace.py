@@ -91,6 +91,12 @@ def _package(rev: str, tmp: Path) -> Path:
     return dest
 
 
+def _path_first(path: Path) -> str:
+    """``PYTHONPATH`` with ``path`` first (kept after it: e.g. the card's wheels)."""
+    rest = os.environ.get("PYTHONPATH", "")
+    return os.pathsep.join([str(path), *([rest] if rest else [])])
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.ab_trace", description=__doc__)
     p.add_argument("--revs", default="HEAD,worktree", help="comma-separated git revisions")
@@ -131,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                     cmd += ["--seeds", str(args.seeds), "--episode-steps", str(args.episode_steps)]
                     proc = subprocess.run(
                         cmd,
-                        env={**env, "PYTHONPATH": str(paths[rev])},
+                        env={**env, "PYTHONPATH": _path_first(paths[rev])},
                         capture_output=True,
                         text=True,
                         check=False,
