@@ -1,0 +1,252 @@
+"""Where an InTO program's compile goes, and what the alternatives cost (PERF.md 16).
+
+    python -m benchmarks.compile_probe pieces --task cartpole
+    python -m benchmarks.compile_probe options --task cartpole
+    python -m benchmarks.compile_probe rk4-unroll --task cartpole
+    python -m benchmarks.compile_probe substep-scan --task cartpole
+
+* ``pieces``: tracing and XLA compile of pieces alone: one physics step, a K = 1 and a
+  13-wide rollout, ``jacfwd`` of one step, ``linearize`` over the horizon.
+* ``options``: the controller's step (recommended InTO) lowered once and compiled with
+  each XLA option set; compile time, the median of 30 calls, and the size of the
+  optimised HLO (lines, fusions).
+* ``rk4-unroll``: the same step with MJX's RK4 stage scan at MJX's own ``unroll=3``
+  and at ``unroll=1`` (MJX's module patched while tracing it), compiled in one process
+  and timed interleaved (5 rounds x 20 calls).
+* ``substep-scan``: the step with ``control_step``'s one-substep ``lax.scan`` (the code
+  before PERF.md section 16) against the direct ``mjx.step``, compiled in one process
+  and timed interleaved (5 rounds x 20 calls), with the 3-sample rollout beside it.
+
+The persistent compilation cache is off in every mode, so each compile is cold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import time
+from pathlib import Path
+
+OPTIONS = (
+    {},
+    {"xla_llvm_disable_expensive_passes": True},
+    {"xla_backend_optimization_level": 1},
+    {"xla_cpu_parallel_codegen_split_count": 2},
+)
+
+
+def _controller_step(task_name: str):
+    import jax
+
+    import into_jax
+    import tasks
+
+    task = tasks.get(task_name)
+    ctrl = into_jax.make_controller("into", task)
+    return task, jax.jit(ctrl.step), (ctrl.init(), task.x0, jax.random.PRNGKey(0))
+
+
+def _median_ms(fn, args, calls: int = 30) -> float:
+    import statistics
+
+    import jax
+
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+def _hlo_size(compiled) -> dict:
+    text = compiled.as_text()
+    return dict(hlo_lines=text.count("\n"), fusions=len(re.findall(r"\bfusion\b", text)))
+
+
+def pieces(task_name: str) -> list[dict]:
+    import jax
+    import jax.numpy as jnp
+
+    import tasks
+    from into_jax import derivatives, rollout
+
+    task = tasks.get(task_name)
+    T, nx, nu = task.horizon, task.nx, task.nu
+    X, U = jnp.zeros((T + 1, nx)) + task.x0, jnp.zeros((T, nu))
+    rows = []
+    for name, fn, args in (
+        ("one physics step", task.step, (task.x0, U[0])),
+        ("rollout, K = 1", lambda x, U: rollout.rollout(task, x, U), (task.x0, U)),
+        (
+            "rollout, K = 13",
+            lambda x, U: rollout.rollout_batch(task, x, U),
+            (task.x0, jnp.zeros((13, T, nu))),
+        ),
+        (
+            "jacfwd of one step",
+            lambda x, u: jax.jacfwd(task.step, argnums=(0, 1))(x, u),
+            (task.x0, U[0]),
+        ),
+        ("linearize over T", lambda X, U: derivatives.linearize(task, X, U), (X, U)),
+    ):
+        t0 = time.perf_counter()
+        lowered = jax.jit(fn).lower(*args)
+        t1 = time.perf_counter()
+        lowered.compile()
+        rows.append(dict(piece=name, trace_s=t1 - t0, xla_s=time.perf_counter() - t1))
+    return rows
+
+
+def options(task_name: str) -> list[dict]:
+    _, step, args = _controller_step(task_name)
+    t0 = time.perf_counter()
+    lowered = step.lower(*args)
+    trace_s = time.perf_counter() - t0
+    rows = []
+    for opts in OPTIONS:
+        t0 = time.perf_counter()
+        compiled = lowered.compile(opts) if opts else lowered.compile()
+        xla_s = time.perf_counter() - t0
+        row = dict(options=opts, trace_s=trace_s, xla_s=xla_s, run_ms=_median_ms(compiled, args))
+        rows.append({**row, **_hlo_size(compiled), "u": float(compiled(*args)[0][0])})
+    return rows
+
+
+def rk4_unroll(task_name: str) -> dict:
+    """The controller step with MJX's RK4 stage scan at its own ``unroll=3`` and at
+    ``unroll=1`` (MJX's module patched while the second is traced), compiled in one
+    process and timed interleaved (5 rounds x 20 calls)."""
+    import statistics
+
+    import jax
+    from mujoco.mjx._src import forward
+
+    lax_scan = jax.lax.scan
+
+    class _Lax:
+        def __getattr__(self, name):
+            return getattr(jax.lax, name)
+
+        @staticmethod
+        def scan(f, init, xs=None, length=None, reverse=False, unroll=1, **kw):
+            del unroll  # the probe's setting replaces MJX's
+            return lax_scan(f, init, xs, length=length, reverse=reverse, unroll=1, **kw)
+
+    class _Jax:
+        lax = _Lax()
+
+        def __getattr__(self, name):
+            return getattr(jax, name)
+
+    progs, rows = {}, {}
+    for unroll in (3, 1):
+        saved = forward.jax
+        if unroll == 1:
+            forward.jax = _Jax()  # rungekutta4 calls jax.lax.scan through this name
+        try:
+            _, step, args = _controller_step(task_name)  # a new task: a new trace
+            t0 = time.perf_counter()
+            lowered = step.lower(*args)
+            t1 = time.perf_counter()
+            compiled = lowered.compile()
+            rows[unroll] = dict(trace_s=t1 - t0, xla_s=time.perf_counter() - t1)
+        finally:
+            forward.jax = saved
+        progs[unroll] = (compiled, args)
+    times = {n: [] for n in progs}
+    for _ in range(5):
+        for n, (fn, args) in progs.items():
+            jax.block_until_ready(fn(*args))
+            for _ in range(20):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(*args))
+                times[n].append(time.perf_counter() - t0)
+    for n, (fn, args) in progs.items():
+        rows[n].update(run_ms=statistics.median(times[n]) * 1e3, u=float(fn(*args)[0][0]))
+    return dict(
+        by_unroll=rows,
+        xla_1_over_3=rows[1]["xla_s"] / rows[3]["xla_s"],
+        run_1_over_3=rows[1]["run_ms"] / rows[3]["run_ms"],
+    )
+
+
+def substep_scan(task_name: str) -> dict:
+    import statistics
+
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    import into_jax
+    import tasks
+    from into_jax import dynamics, rollout
+
+    def scan_step(model, template, layout, n_substeps, x, u):
+        data = dynamics.state_to_data(template, layout, x).replace(
+            ctrl=u.astype(template.ctrl.dtype)
+        )
+        data, _ = jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, n_substeps)
+        return dynamics.data_to_state(data, layout), data
+
+    progs = {}
+    for name in ("direct", "scan"):
+        saved = dynamics.control_step
+        if name == "scan":
+            dynamics.control_step = scan_step  # looked up when the task's step is traced
+        try:
+            task = tasks.get(task_name)
+            ctrl = into_jax.make_controller("into", task)
+            step = jax.jit(ctrl.step).lower(ctrl.init(), task.x0, jax.random.PRNGKey(0)).compile()
+            U3 = jnp.zeros((3, task.horizon, task.nu))
+            roll = jax.jit(lambda x, U, task=task: rollout.rollout_batch(task, x, U).X)
+            roll = roll.lower(task.x0, U3).compile()
+            state, x, key = ctrl.init(), task.x0, jax.random.PRNGKey(0)
+            for _ in range(20):  # a closed-loop state
+                u, state, _ = step(state, x, key)
+                x = task.step(x, u)
+        finally:
+            dynamics.control_step = saved
+        progs[name] = (step, (state, x, key), roll, (task.x0, U3))
+    times = {f"{n} {w}": [] for n in progs for w in ("step", "rollout")}
+    for _ in range(5):
+        for n, (step, args, roll, rargs) in progs.items():
+            for _ in range(20):
+                for w, fn, a in (("step", step, args), ("rollout", roll, rargs)):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(fn(*a))
+                    times[f"{n} {w}"].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
+    us = {n: float(p[0](*p[1])[0][0]) for n, p in progs.items()}
+    return dict(
+        medians_ms=med,
+        step_direct_over_scan=med["direct step"] / med["scan step"],
+        rollout_direct_over_scan=med["direct rollout"] / med["scan rollout"],
+        u=us,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.compile_probe", description=__doc__)
+    p.add_argument("mode", choices=("pieces", "options", "rk4-unroll", "substep-scan"))
+    p.add_argument("--task", default="cartpole")
+    p.add_argument("--out", help="JSON of the rows")
+    args = p.parse_args(argv)
+    os.environ["JAX_ENABLE_COMPILATION_CACHE"] = "false"
+    import jax
+
+    jax.config.update("jax_enable_compilation_cache", False)
+    modes = {"pieces": pieces, "options": options, "rk4-unroll": rk4_unroll}
+    result = {**modes, "substep-scan": substep_scan}[args.mode](args.task)
+    for row in result if isinstance(result, list) else [result]:
+        print(json.dumps(row))
+    if args.out:
+        Path(args.out).write_text(json.dumps(dict(mode=args.mode, task=args.task, result=result)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
