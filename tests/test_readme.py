@@ -12,7 +12,10 @@ BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 def test_readme_has_the_two_setup_commands():
     text = README.read_text()
     assert 'pip install -e ".[test]" && into-bench quick' in text
-    assert "python -m pytest -q" in text
+    assert "```bash\npython -m pytest -q -n 2\n```" in text
+    # CI runs the README's test command.
+    ci = (README.parent / ".ci" / "run").read_text()
+    assert "python3 -m pytest -q -n 2\n" in ci
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
