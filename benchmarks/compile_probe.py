@@ -10,9 +10,10 @@
 * ``options``: the controller's step (recommended InTO) lowered once and compiled with
   each XLA option set; compile time, the median of 30 calls, and the size of the
   optimised HLO (lines, fusions).
-* ``rk4-unroll``: the same step with MJX's RK4 stage scan at MJX's own ``unroll=3``
-  and at ``unroll=1`` (MJX's module patched while tracing it), compiled in one process
-  and timed interleaved (5 rounds x 20 calls).
+* ``rk4-unroll``: the same step with the RK4 stages unrolled (``mjx.step``, MJX's own
+  ``unroll=3``) and rolled (the task option ``rk4_stages="rolled"``, PERF.md section
+  17), compiled in one process and timed interleaved (5 rounds x 20 calls). (Before
+  that option existed, this mode patched MJX's module to get the rolled loop.)
 * ``substep-scan``: the step with ``control_step``'s one-substep ``lax.scan`` (the code
   before PERF.md section 16) against the direct ``mjx.step``, compiled in one process
   and timed interleaved (5 rounds x 20 calls), with the 3-sample rollout beside it.
@@ -37,13 +38,13 @@ OPTIONS = (
 )
 
 
-def _controller_step(task_name: str):
+def _controller_step(task_name: str, **task_overrides):
     import jax
 
     import into_jax
     import tasks
 
-    task = tasks.get(task_name)
+    task = tasks.get(task_name, **task_overrides)
     ctrl = into_jax.make_controller("into", task)
     return task, jax.jit(ctrl.step), (ctrl.init(), task.x0, jax.random.PRNGKey(0))
 
@@ -117,46 +118,23 @@ def options(task_name: str) -> list[dict]:
 
 
 def rk4_unroll(task_name: str) -> dict:
-    """The controller step with MJX's RK4 stage scan at its own ``unroll=3`` and at
-    ``unroll=1`` (MJX's module patched while the second is traced), compiled in one
-    process and timed interleaved (5 rounds x 20 calls)."""
+    """The controller step with the RK4 stages unrolled (``mjx.step``, MJX's
+    ``unroll=3``) and rolled (``dynamics.rolled_rk4_step``, the task option
+    ``rk4_stages="rolled"``), compiled in one process and timed interleaved (5 rounds
+    x 20 calls). Before that option existed this mode patched MJX's module."""
     import statistics
 
     import jax
-    from mujoco.mjx._src import forward
-
-    lax_scan = jax.lax.scan
-
-    class _Lax:
-        def __getattr__(self, name):
-            return getattr(jax.lax, name)
-
-        @staticmethod
-        def scan(f, init, xs=None, length=None, reverse=False, unroll=1, **kw):
-            del unroll  # the probe's setting replaces MJX's
-            return lax_scan(f, init, xs, length=length, reverse=reverse, unroll=1, **kw)
-
-    class _Jax:
-        lax = _Lax()
-
-        def __getattr__(self, name):
-            return getattr(jax, name)
 
     progs, rows = {}, {}
-    for unroll in (3, 1):
-        saved = forward.jax
-        if unroll == 1:
-            forward.jax = _Jax()  # rungekutta4 calls jax.lax.scan through this name
-        try:
-            _, step, args = _controller_step(task_name)  # a new task: a new trace
-            t0 = time.perf_counter()
-            lowered = step.lower(*args)
-            t1 = time.perf_counter()
-            compiled = lowered.compile()
-            rows[unroll] = dict(trace_s=t1 - t0, xla_s=time.perf_counter() - t1)
-        finally:
-            forward.jax = saved
-        progs[unroll] = (compiled, args)
+    for stages in ("unrolled", "rolled"):
+        _, step, args = _controller_step(task_name, rk4_stages=stages)
+        t0 = time.perf_counter()
+        lowered = step.lower(*args)
+        t1 = time.perf_counter()
+        compiled = lowered.compile()
+        rows[stages] = dict(trace_s=t1 - t0, xla_s=time.perf_counter() - t1)
+        progs[stages] = (compiled, args)
     times = {n: [] for n in progs}
     for _ in range(5):
         for n, (fn, args) in progs.items():
@@ -168,9 +146,9 @@ def rk4_unroll(task_name: str) -> dict:
     for n, (fn, args) in progs.items():
         rows[n].update(run_ms=statistics.median(times[n]) * 1e3, u=float(fn(*args)[0][0]))
     return dict(
-        by_unroll=rows,
-        xla_1_over_3=rows[1]["xla_s"] / rows[3]["xla_s"],
-        run_1_over_3=rows[1]["run_ms"] / rows[3]["run_ms"],
+        by_stages=rows,
+        xla_rolled_over_unrolled=rows["rolled"]["xla_s"] / rows["unrolled"]["xla_s"],
+        run_rolled_over_unrolled=rows["rolled"]["run_ms"] / rows["unrolled"]["run_ms"],
     )
 
 
@@ -185,11 +163,11 @@ def substep_scan(task_name: str) -> dict:
     import tasks
     from into_jax import dynamics, rollout
 
-    def scan_step(model, template, layout, n_substeps, x, u):
+    def scan_step(model, template, layout, n_substeps, x, u, physics=mjx.step):
         data = dynamics.state_to_data(template, layout, x).replace(
             ctrl=u.astype(template.ctrl.dtype)
         )
-        data, _ = jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, n_substeps)
+        data, _ = jax.lax.scan(lambda d, _: (physics(model, d), None), data, None, n_substeps)
         return dynamics.data_to_state(data, layout), data
 
     progs = {}

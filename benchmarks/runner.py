@@ -239,6 +239,8 @@ def episode_records(
             dt=float(task.dt),
             num_samples=hyper.get("num_samples"),
             costs=getattr(task, "costs", None),
+            # How the RK4 stages were compiled: it changes compile and step times only.
+            rk4_stages=getattr(task, "rk4_stages", None),
             planning_time_s=batch_s * n / max_steps,
             batch_time_s=batch_s,
             num_seeds_in_batch=len(seeds),

@@ -10,15 +10,23 @@ makes ``jax.jacfwd`` of the step the true Jacobian of ``f``.
 
 Quaternion joints (free, ball) are differentiated in coordinates, not on the
 tangent space; the four tasks here use hinge and slide joints only.
+
+For RK4 models, :func:`rolled_rk4_step` is ``mjx.step`` with the integrator's three
+later stages in a rolled loop instead of MJX's unrolled one: the same arithmetic in
+the same order (bitwise the same state), but one copy of ``mjx.forward`` in the
+program instead of three, which is what XLA's CPU compile time scales with
+(benchmarks/PERF.md section 17).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from mujoco import mjx
 
 
@@ -58,6 +66,72 @@ def data_to_state(data: mjx.Data, layout: StateLayout) -> jax.Array:
     return jnp.concatenate(parts)
 
 
+# MuJoCo's RK4 tableau (mj_RungeKutta): the sub-diagonal of A, the weights B, and the
+# stage times C (= A's row sums). numpy float64, as MJX keeps them, so that the
+# arithmetic below promotes exactly as MJX's does.
+_RK4_A = np.array([0.5, 0.5, 1.0])
+_RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+
+def rolled_rk4_applies(mj_model: mujoco.MjModel) -> str | None:
+    """``None`` where :func:`rolled_rk4_step` equals ``mjx.step`` for ``mj_model``,
+    else the reason it does not apply: the model must use the RK4 integrator, have
+    no actuator activations (``na == 0``) and only hinge and slide joints (whose
+    positions integrate linearly)."""
+    if mj_model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+        return "the model's integrator is not RK4"
+    if mj_model.na:
+        return f"the model has actuator activations (na = {mj_model.na})"
+    linear = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    if any(int(j) not in linear for j in mj_model.jnt_type):
+        return "the model has free or ball joints"
+    return None
+
+
+def rolled_rk4_step(model: mjx.Model, data: mjx.Data) -> mjx.Data:
+    """``mjx.step`` of an RK4 model, with stages 2-4 in a rolled ``lax.scan``.
+
+    MuJoCo's RK4: with ``f_i = (qvel_i, qacc_i)`` from ``mjx.forward`` at stage state
+    ``s_i = s_0 + h a_i f_{i-1}`` (``a = (1/2, 1/2, 1)``, ``h`` the timestep), the new
+    state is ``qvel = qvel_0 + h sum_i b_i qacc_i`` and ``qpos = qpos_0 + h sum_i b_i
+    qvel_i`` (``b = (1, 2, 2, 1) / 6``). MJX unrolls the three stages (three copies
+    of ``forward`` in the compiled program); here they are one loop body. The
+    operations are MJX's (``mujoco.mjx._src.forward.rungekutta4`` and ``_advance``,
+    mujoco-mjx 3.17) in the same order, so the result is the same bit for bit; the
+    returned data carries stage 4's derived quantities (contacts, forces), as MJX's
+    does. Only for models where :func:`rolled_rk4_applies` returns ``None``.
+
+    Args:
+      model: the MJX model (RK4, ``na == 0``, hinge and slide joints).
+      data: the ``mjx.Data`` to advance.
+
+    Returns:
+      The advanced ``mjx.Data``.
+    """
+    h = model.opt.timestep
+    d0 = mjx.forward(model, data)
+    # Stage times t_0 + h c_i with c = (1/2, 1/2, 1), as MJX computes them.
+    times = d0.time + jnp.asarray(_RK4_A) * h
+    tableau = jnp.vstack([jnp.asarray(_RK4_A), jnp.asarray(_RK4_B[1:]), times]).T
+
+    def stage(carry, abt):
+        qvel_sum, qacc_sum, qvel_prev, d = carry
+        a, b, t = abt
+        qpos = d0.qpos + h * (a * qvel_prev)  # hinge/slide: linear in the velocity
+        qvel = d0.qvel + (a * d.qacc) * h
+        d = mjx.forward(model, d.replace(qpos=qpos, qvel=qvel, time=t))
+        return (qvel_sum + b * qvel, qacc_sum + b * d.qacc, qvel, d), None
+
+    init = (_RK4_B[0] * d0.qvel, _RK4_B[0] * d0.qacc, d0.qvel, d0)
+    (qvel_sum, qacc_sum, _, d4), _ = jax.lax.scan(stage, init, tableau)
+    return d4.replace(
+        qpos=d0.qpos + h * qvel_sum,
+        qvel=d0.qvel + qacc_sum * h,
+        time=d0.time + h,
+        qacc_warmstart=d4.qacc,
+    )
+
+
 def control_step(
     model: mjx.Model,
     template: mjx.Data,
@@ -65,6 +139,7 @@ def control_step(
     n_substeps: int,
     x: jax.Array,
     u: jax.Array,
+    physics: Callable[[mjx.Model, mjx.Data], mjx.Data] = mjx.step,
 ) -> tuple[jax.Array, mjx.Data]:
     """One control step: ``n_substeps`` MJX steps with ``ctrl = u`` held.
 
@@ -75,6 +150,7 @@ def control_step(
       n_substeps: MJX steps per control step (static).
       x: state ``[nx]``.
       u: control ``[nu]``. MJX clamps it to ``ctrlrange`` where limited.
+      physics: the physics step, ``mjx.step`` or :func:`rolled_rk4_step` (static).
 
     Returns:
       ``(x_next [nx], data_next)``; ``data_next`` carries the contact arrays of the
@@ -87,11 +163,11 @@ def control_step(
         # mjx.Data (model constants unbatched, the state batched) is batched over and
         # over until its carry's batching settles (6 passes of the step here), which
         # was most of a controller program's tracing.
-        data = mjx.step(model, data)
+        data = physics(model, data)
     else:
 
         def substep(d, _):
-            return mjx.step(model, d), None
+            return physics(model, d), None
 
         data, _ = jax.lax.scan(substep, data, None, length=n_substeps)
     return data_to_state(data, layout), data

@@ -162,6 +162,23 @@ def _check_scalar_fn(fn: Callable, name: str, *args: jax.ShapeDtypeStruct) -> No
         raise ValueError(f"{name}: must return a float scalar, returned dtype {out.dtype}")
 
 
+def _resolve_rk4_stages(rk4_stages: Any, mj_model: mujoco.MjModel) -> str:
+    """``"rolled"`` or ``"unrolled"`` for the ``rk4_stages`` argument (see :class:`Task`)."""
+    choices = ("auto", "rolled", "unrolled")
+    if not isinstance(rk4_stages, str) or rk4_stages not in choices:
+        raise ValueError(f"rk4_stages: must be one of {choices}, got {rk4_stages!r}")
+    why_not = dynamics.rolled_rk4_applies(mj_model)
+    if rk4_stages == "rolled" and why_not:
+        raise ValueError(
+            f'rk4_stages: "rolled" needs an RK4 model without activations '
+            f"and with hinge and slide joints only; {why_not}"
+        )
+    if rk4_stages == "auto":
+        rolled = why_not is None and jax.default_backend() == "cpu"
+        return "rolled" if rolled else "unrolled"
+    return rk4_stages
+
+
 class Task:
     """An optimal-control task on an MJX model.
 
@@ -190,6 +207,12 @@ class Task:
         ``"custom"``).
       cost_weights: informative ``{"Q": ..., "Q_T": ..., "R": ...}`` (may be empty);
         the cost functions, not these, define the task.
+      rk4_stages: how an RK4 model's stages are compiled, ``"rolled"`` (one loop
+        body: :func:`into_jax.dynamics.rolled_rk4_step`, the same state bit for bit)
+        or ``"unrolled"`` (``mjx.step``, MJX's own). The constructor's ``"auto"``
+        resolves to ``"rolled"`` where the model allows it and JAX's default backend
+        is the CPU (XLA's CPU compile of an InTO step 0.6x, its run 0.8-0.9x;
+        benchmarks/PERF.md section 17), else ``"unrolled"``.
     """
 
     def __init__(
@@ -213,6 +236,7 @@ class Task:
         defaults: Mapping[str, Mapping[str, Any]] | None = None,
         costs: str = "custom",
         cost_weights: Mapping[str, Any] | None = None,
+        rk4_stages: str = "auto",
     ):
         if not isinstance(mj_model, mujoco.MjModel):
             raise TypeError(f"mj_model: expected mujoco.MjModel, got {type(mj_model).__name__}")
@@ -295,6 +319,8 @@ class Task:
                 )
         # Any method names: the registry (into_jax.methods) owns the list of methods.
         self.defaults = {m: dict(d) for m, d in (defaults or {}).items()}
+        self.rk4_stages = _resolve_rk4_stages(rk4_stages, mj_model)
+        self._physics = dynamics.rolled_rk4_step if self.rk4_stages == "rolled" else mjx.step
         self._jitted_step = jax.jit(self._physics_step)  # see step_with_data
         self._check_functions()
 
@@ -336,7 +362,7 @@ class Task:
     # Dynamics -----------------------------------------------------------------
     def _physics_step(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
         x_next, data = dynamics.control_step(
-            self.model, self.template, self.layout, self.n_substeps, x, u
+            self.model, self.template, self.layout, self.n_substeps, x, u, self._physics
         )
         return x_next.astype(x.dtype), self.contact_features(data)
 
