@@ -4,6 +4,7 @@
     python -m benchmarks.compile_probe options --task cartpole
     python -m benchmarks.compile_probe rk4-unroll --task cartpole
     python -m benchmarks.compile_probe substep-scan --task cartpole
+    python -m benchmarks.compile_probe mpc-step --task cartpole --rk4-stages rolled
 
 * ``pieces``: tracing and XLA compile of pieces alone: one physics step, a K = 1 and a
   13-wide rollout, ``jacfwd`` of one step, ``linearize`` over the horizon.
@@ -17,6 +18,9 @@
 * ``substep-scan``: the step with ``control_step``'s one-substep ``lax.scan`` (the code
   before PERF.md section 16) against the direct ``mjx.step``, compiled in one process
   and timed interleaved (5 rounds x 20 calls), with the 3-sample rollout beside it.
+
+* ``mpc-step``: one cold compile of ``make_mpc_step`` with ``--rk4-stages``, tracing
+  apart from XLA, and the median of 30 calls; one process per compile.
 
 The persistent compilation cache is off in every mode, so each compile is cold.
 """
@@ -152,6 +156,33 @@ def rk4_unroll(task_name: str) -> dict:
     )
 
 
+def mpc_step(task_name: str, rk4_stages: str) -> dict:
+    """One cold compile of :func:`into_jax.make_mpc_step` (recommended InTO) with the
+    task's ``rk4_stages``, tracing apart from XLA, and the median of 30 calls at ``x0``.
+    One process per compile: run it once per setting, alternating."""
+    import jax
+
+    import into_jax
+    import tasks
+
+    task = tasks.get(task_name, rk4_stages=rk4_stages)
+    ctrl = into_jax.make_controller("into", task)
+    args = (ctrl.init(), task.x0, jax.random.PRNGKey(0))
+    t0 = time.perf_counter()
+    lowered = jax.jit(into_jax.make_mpc_step(task, ctrl)).lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    return dict(
+        rk4_stages=task.rk4_stages,
+        trace_s=t1 - t0,
+        xla_s=t2 - t1,
+        all_s=t2 - t0,
+        run_ms=_median_ms(compiled, args),
+        u=float(compiled(*args)[0][0]),
+    )
+
+
 def substep_scan(task_name: str) -> dict:
     import statistics
 
@@ -209,7 +240,12 @@ def substep_scan(task_name: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.compile_probe", description=__doc__)
-    p.add_argument("mode", choices=("pieces", "options", "rk4-unroll", "substep-scan"))
+    p.add_argument("mode", choices=("pieces", "options", "rk4-unroll", "substep-scan", "mpc-step"))
+    p.add_argument(
+        "--rk4-stages",
+        default="auto",
+        help="mpc-step: the task's rk4_stages (auto|rolled|unrolled)",
+    )
     p.add_argument("--task", default="cartpole")
     p.add_argument("--out", help="JSON of the rows")
     args = p.parse_args(argv)
@@ -217,8 +253,11 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_compilation_cache", False)
-    modes = {"pieces": pieces, "options": options, "rk4-unroll": rk4_unroll}
-    result = {**modes, "substep-scan": substep_scan}[args.mode](args.task)
+    if args.mode == "mpc-step":
+        result = mpc_step(args.task, args.rk4_stages)
+    else:
+        modes = {"pieces": pieces, "options": options, "rk4-unroll": rk4_unroll}
+        result = {**modes, "substep-scan": substep_scan}[args.mode](args.task)
     for row in result if isinstance(result, list) else [result]:
         print(json.dumps(row))
     if args.out:

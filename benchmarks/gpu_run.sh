@@ -9,6 +9,7 @@
 #   bash benchmarks/gpu_run.sh flags [S] [V] # on the card: XLA command-buffer flags A/B
 #   bash benchmarks/gpu_run.sh boxqp        # on the card: box QP while loop vs unrolled
 #   bash benchmarks/gpu_run.sh trace [S] [P] # on the card: cold compile before/after (ab_trace)
+#   bash benchmarks/gpu_run.sh rk4 [S]      # on the card: RK4 stages rolled vs unrolled
 #
 # The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (see the
 # device notes in PERF.md), installed once per machine into /tmp/site. Outputs go to
@@ -19,12 +20,13 @@ case "${1:-}" in
 prepare)
   mkdir -p .ab
   for rev in 4f84b4e 438b267; do git show "$rev:into_jax/lqr.py" > ".ab/lqr_$rev.py"; done
-  cp into_jax/lqr.py .ab/lqr_while.py
+  sed 's/^BOX_QP_UNROLL: int | str | None = "auto"/BOX_QP_UNROLL: int | str | None = None/' \
+    into_jax/lqr.py > .ab/lqr_while.py
   # The package before the tracing changes of PERF.md section 16, for ab_trace.
   rm -rf .ab/rev_1886822 && mkdir -p .ab/rev_1886822
   git archive 1886822 into_jax tasks | tar x -C .ab/rev_1886822
   for n in 2 8; do
-    sed "s/^BOX_QP_UNROLL: int | None = None/BOX_QP_UNROLL: int | None = $n/" into_jax/lqr.py \
+    sed "s/^BOX_QP_UNROLL: int | str | None = \"auto\"/BOX_QP_UNROLL: int | str | None = $n/" into_jax/lqr.py \
       > ".ab/lqr_unroll$n.py"
   done
   exit 0
@@ -96,6 +98,18 @@ trace)
     --out "$OUT/ab_trace_gpu.json" > "$OUT/trace.log" 2>&1
   echo "trace rc=$?"; grep -v -i warn "$OUT/trace.log" | tail -8
   ;;
+rk4)
+  # The InTO controller step with the RK4 stages unrolled (mjx.step, "auto" on a GPU)
+  # and rolled (dynamics.rolled_rk4_step): compile and run time (PERF.md section 17).
+  timeout "${2:-240}" python3 -m benchmarks.compile_probe rk4-unroll --task cartpole \
+    --out "$OUT/compile_probe_gpu_rk4.json" > "$OUT/rk4.log" 2>&1
+  echo "rk4 rc=$?"; grep -v -i warn "$OUT/rk4.log" | tail -8
+  # The MPC step (controller + plant), one cold process per compile, alternating.
+  for s in unrolled rolled unrolled rolled; do
+    timeout 120 python3 -m benchmarks.compile_probe mpc-step --task cartpole --rk4-stages $s \
+      2>&1 | grep -v -i warn | tail -1
+  done
+  ;;
 boxqp)
   # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the
   # backward pass (ab_lqr; the .ab/ copies come from `prepare`).
@@ -105,7 +119,7 @@ boxqp)
   echo "boxqp rc=$?"; grep -v -i warn "$OUT/boxqp.log" | tail -8
   ;;
 *)
-  echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push|reuse|flags [...]" >&2
+  echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push|reuse|flags|trace|rk4|boxqp [...]" >&2
   exit 2
   ;;
 esac

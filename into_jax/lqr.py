@@ -38,8 +38,28 @@ BOX_QP_ITERATIONS = 8
 # None: the box QP is a while loop with an early exit (its trip count is data-dependent,
 # which on a GPU costs a device-to-host copy of the condition per trip). An int n: n
 # unrolled iterations, each a no-op once the QP is solved (the same iterates as the
-# while loop wherever it stops within n trips). A GPU A/B knob (PERF.md section 15).
-BOX_QP_UNROLL: int | None = None
+# while loop wherever it stops within n trips; n = BOX_QP_ITERATIONS: always the same).
+# "auto" (read when a program is traced): the while loop where JAX's default backend is
+# the CPU, BOX_QP_ITERATIONS unrolled elsewhere. Measured (PERF.md section 17): the
+# backward pass on one H200 10.2 ms as a while loop, 2.8 ms with 8 unrolled; on the
+# 2-core CPU 0.83 ms and 1.23 ms.
+BOX_QP_UNROLL: int | str | None = "auto"
+
+
+def box_qp_unroll() -> int | None:
+    """The box QP's unrolled iteration count in programs traced now (``None``: the
+    while loop), from :data:`BOX_QP_UNROLL`."""
+    if BOX_QP_UNROLL == "auto":
+        return None if jax.default_backend() == "cpu" else BOX_QP_ITERATIONS
+    if BOX_QP_UNROLL is not None and (
+        isinstance(BOX_QP_UNROLL, bool) or not isinstance(BOX_QP_UNROLL, int) or BOX_QP_UNROLL < 1
+    ):
+        raise ValueError(
+            f'BOX_QP_UNROLL: must be "auto", None or an int >= 1, got {BOX_QP_UNROLL!r}'
+        )
+    return BOX_QP_UNROLL
+
+
 # Projected line search of the box QP: steps 1, 1/2, ..., 1/64 and 0 (stay).
 _BOX_QP_STEPS = jnp.array([1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.015625, 0.0])
 
@@ -148,14 +168,15 @@ def _box_qp(H, g, lower, upper, x0):
 
     x = jnp.clip(x0, lower, upper)
     init = (jnp.zeros((), jnp.int32), x, clamped_set(x), jnp.zeros((), bool))
-    if BOX_QP_UNROLL is None:
+    unroll = box_qp_unroll()
+    if unroll is None:
         # A while loop with a fixed maximum trip count: same iterates as the former
         # fixed 8-iteration fori_loop up to the early exit (under vmap it runs until
         # every member is done, selecting per member).
         iterations, x, clamped, _ = jax.lax.while_loop(cond, body, init)
     else:
         carry = init
-        for _ in range(min(BOX_QP_UNROLL, BOX_QP_ITERATIONS)):
+        for _ in range(min(unroll, BOX_QP_ITERATIONS)):
             done = carry[3]
             carry = jax.tree.map(
                 lambda new, old, done=done: jnp.where(done, old, new), body(carry), carry

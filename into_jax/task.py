@@ -174,8 +174,7 @@ def _resolve_rk4_stages(rk4_stages: Any, mj_model: mujoco.MjModel) -> str:
             f"and with hinge and slide joints only; {why_not}"
         )
     if rk4_stages == "auto":
-        rolled = why_not is None and jax.default_backend() == "cpu"
-        return "rolled" if rolled else "unrolled"
+        return "unrolled" if why_not else "rolled"
     return rk4_stages
 
 
@@ -210,9 +209,10 @@ class Task:
       rk4_stages: how an RK4 model's stages are compiled, ``"rolled"`` (one loop
         body: :func:`into_jax.dynamics.rolled_rk4_step`, the same state bit for bit)
         or ``"unrolled"`` (``mjx.step``, MJX's own). The constructor's ``"auto"``
-        resolves to ``"rolled"`` where the model allows it and JAX's default backend
-        is the CPU (XLA's CPU compile of an InTO step 0.6x, its run 0.8-0.9x;
-        benchmarks/PERF.md section 17), else ``"unrolled"``.
+        resolves to ``"rolled"`` where the model allows it (RK4, no activations,
+        hinge and slide joints), else ``"unrolled"``. Rolled, a cold InTO MPC step
+        on cartpole compiles 0.70x as long on the 2-core CPU and 0.6x on one H200,
+        and runs as fast or faster (benchmarks/PERF.md section 17).
     """
 
     def __init__(

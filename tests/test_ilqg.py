@@ -113,6 +113,18 @@ def test_unrolled_box_qp_equals_the_while_loop(monkeypatch, unroll):
     np.testing.assert_array_equal(np.asarray(got[3])[within], np.asarray(ref[3])[within])
 
 
+def test_box_qp_unroll_auto_is_the_while_loop_on_the_cpu_and_bad_values_are_named(monkeypatch):
+    # "auto": the while loop on the CPU (CI), BOX_QP_ITERATIONS unrolled on accelerators.
+    assert jax.default_backend() == "cpu" and lqr.BOX_QP_UNROLL == "auto"
+    assert lqr.box_qp_unroll() is None
+    monkeypatch.setattr(lqr, "BOX_QP_UNROLL", 3)
+    assert lqr.box_qp_unroll() == 3
+    for bad in (0, True, "8", 2.0):
+        monkeypatch.setattr(lqr, "BOX_QP_UNROLL", bad)
+        with pytest.raises(ValueError, match="BOX_QP_UNROLL: must be"):
+            lqr.box_qp_unroll()
+
+
 @pytest.fixture(scope="module")
 def cartpole_solve():
     import tasks

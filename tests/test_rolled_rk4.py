@@ -62,8 +62,7 @@ def test_rolled_rk4_step_and_its_jacobian_equal_mjx_step_x64():
 
 
 def test_rk4_stages_option_resolves_and_refuses():
-    assert jax.default_backend() == "cpu"  # CI: "auto" means rolled for RK4 models
-    assert tasks.get("cartpole").rk4_stages == "rolled"
+    assert tasks.get("cartpole").rk4_stages == "rolled"  # "auto": rolled where it applies
     assert tasks.get("cartpole", rk4_stages="unrolled").rk4_stages == "unrolled"
     # Finger: Euler integrator; auto falls back to MJX's step, "rolled" is refused.
     assert tasks.get("finger_spinner").rk4_stages == "unrolled"
