@@ -13,8 +13,9 @@
   optimised HLO (lines, fusions).
 * ``rk4-unroll``: the same step with the RK4 stages unrolled (``mjx.step``, MJX's own
   ``unroll=3``) and rolled (the task option ``rk4_stages="rolled"``, PERF.md section
-  17), compiled in one process and timed interleaved (5 rounds x 20 calls). (Before
-  that option existed, this mode patched MJX's module to get the rolled loop.)
+  17), compiled in one process and timed interleaved (5 rounds x 20 calls), with each
+  task's bare 3-sample rollout beside it. (Before that option existed, this mode
+  patched MJX's module to get the rolled loop.)
 * ``substep-scan``: the step with ``control_step``'s one-substep ``lax.scan`` (the code
   before PERF.md section 16) against the direct ``mjx.step``, compiled in one process
   and timed interleaved (5 rounds x 20 calls), with the 3-sample rollout beside it.
@@ -129,30 +130,44 @@ def rk4_unroll(task_name: str) -> dict:
     import statistics
 
     import jax
+    import jax.numpy as jnp
 
-    progs, rows = {}, {}
+    from into_jax import rollout
+
+    progs, rows, rolls = {}, {}, {}
     for stages in ("unrolled", "rolled"):
-        _, step, args = _controller_step(task_name, rk4_stages=stages)
+        task, step, args = _controller_step(task_name, rk4_stages=stages)
         t0 = time.perf_counter()
         lowered = step.lower(*args)
         t1 = time.perf_counter()
         compiled = lowered.compile()
         rows[stages] = dict(trace_s=t1 - t0, xla_s=time.perf_counter() - t1)
         progs[stages] = (compiled, args)
-    times = {n: [] for n in progs}
+        # The bare 3-sample rollout (the InTO step's yardstick) of the same task.
+        U3 = jnp.zeros((3, task.horizon, task.nu))
+        roll = jax.jit(lambda x, U, task=task: rollout.rollout_batch(task, x, U).X)
+        rolls[stages] = (roll.lower(task.x0, U3).compile(), (task.x0, U3))
+    times = {f"{n} {w}": [] for n in progs for w in ("step", "rollout")}
     for _ in range(5):
-        for n, (fn, args) in progs.items():
-            jax.block_until_ready(fn(*args))
-            for _ in range(20):
-                t0 = time.perf_counter()
+        for n in progs:
+            for w, (fn, args) in (("step", progs[n]), ("rollout", rolls[n])):
                 jax.block_until_ready(fn(*args))
-                times[n].append(time.perf_counter() - t0)
+                for _ in range(20):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(fn(*args))
+                    times[f"{n} {w}"].append(time.perf_counter() - t0)
     for n, (fn, args) in progs.items():
-        rows[n].update(run_ms=statistics.median(times[n]) * 1e3, u=float(fn(*args)[0][0]))
+        rows[n].update(
+            run_ms=statistics.median(times[f"{n} step"]) * 1e3,
+            rollout_ms=statistics.median(times[f"{n} rollout"]) * 1e3,
+            u=float(fn(*args)[0][0]),
+        )
+        rows[n]["step_over_rollout"] = rows[n]["run_ms"] / rows[n]["rollout_ms"]
     return dict(
         by_stages=rows,
         xla_rolled_over_unrolled=rows["rolled"]["xla_s"] / rows["unrolled"]["xla_s"],
         run_rolled_over_unrolled=rows["rolled"]["run_ms"] / rows["unrolled"]["run_ms"],
+        rollout_rolled_over_unrolled=rows["rolled"]["rollout_ms"] / rows["unrolled"]["rollout_ms"],
     )
 
 
