@@ -55,17 +55,39 @@ def _controller_step(task_name: str, **task_overrides):
 
 
 def _median_ms(fn, args, calls: int = 30) -> float:
+    return _interleaved_ms({"": (fn, args)}, rounds=1, calls=calls)[""]
+
+
+def _interleaved_ms(programs: dict, rounds: int = 5, calls: int = 20) -> dict[str, float]:
+    """Median call time (ms) of each compiled ``programs[name] = (fn, args)``, timed
+    interleaved: ``rounds`` times, each program in turn gets one untimed call and
+    ``calls`` timed ones, so a drift of the machine's load hits all alike."""
     import statistics
 
     import jax
 
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
+    times = {name: [] for name in programs}
+    for _ in range(rounds):
+        for name, (fn, args) in programs.items():
+            jax.block_until_ready(fn(*args))
+            for _ in range(calls):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(*args))
+                times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(t) * 1e3 for name, t in times.items()}
+
+
+def _bare_rollout(task):
+    """The compiled bare 3-sample rollout of ``task`` (the InTO step's yardstick) and
+    its arguments."""
+    import jax
+    import jax.numpy as jnp
+
+    from into_jax import rollout
+
+    U3 = jnp.zeros((3, task.horizon, task.nu))
+    roll = jax.jit(lambda x, U: rollout.rollout_batch(task, x, U).X)
+    return roll.lower(task.x0, U3).compile(), (task.x0, U3)
 
 
 def _hlo_size(compiled) -> dict:
@@ -127,14 +149,7 @@ def rk4_unroll(task_name: str) -> dict:
     ``unroll=3``) and rolled (``dynamics.rolled_rk4_step``, the task option
     ``rk4_stages="rolled"``), compiled in one process and timed interleaved (5 rounds
     x 20 calls). Before that option existed this mode patched MJX's module."""
-    import statistics
-
-    import jax
-    import jax.numpy as jnp
-
-    from into_jax import rollout
-
-    progs, rows, rolls = {}, {}, {}
+    programs, rows = {}, {}
     for stages in ("unrolled", "rolled"):
         task, step, args = _controller_step(task_name, rk4_stages=stages)
         t0 = time.perf_counter()
@@ -142,25 +157,13 @@ def rk4_unroll(task_name: str) -> dict:
         t1 = time.perf_counter()
         compiled = lowered.compile()
         rows[stages] = dict(trace_s=t1 - t0, xla_s=time.perf_counter() - t1)
-        progs[stages] = (compiled, args)
-        # The bare 3-sample rollout (the InTO step's yardstick) of the same task.
-        U3 = jnp.zeros((3, task.horizon, task.nu))
-        roll = jax.jit(lambda x, U, task=task: rollout.rollout_batch(task, x, U).X)
-        rolls[stages] = (roll.lower(task.x0, U3).compile(), (task.x0, U3))
-    times = {f"{n} {w}": [] for n in progs for w in ("step", "rollout")}
-    for _ in range(5):
-        for n in progs:
-            for w, (fn, args) in (("step", progs[n]), ("rollout", rolls[n])):
-                jax.block_until_ready(fn(*args))
-                for _ in range(20):
-                    t0 = time.perf_counter()
-                    jax.block_until_ready(fn(*args))
-                    times[f"{n} {w}"].append(time.perf_counter() - t0)
-    for n, (fn, args) in progs.items():
+        programs[f"{stages} step"] = (compiled, args)
+        programs[f"{stages} rollout"] = _bare_rollout(task)
+    med = _interleaved_ms(programs)
+    for n in rows:
+        fn, args = programs[f"{n} step"]
         rows[n].update(
-            run_ms=statistics.median(times[f"{n} step"]) * 1e3,
-            rollout_ms=statistics.median(times[f"{n} rollout"]) * 1e3,
-            u=float(fn(*args)[0][0]),
+            run_ms=med[f"{n} step"], rollout_ms=med[f"{n} rollout"], u=float(fn(*args)[0][0])
         )
         rows[n]["step_over_rollout"] = rows[n]["run_ms"] / rows[n]["rollout_ms"]
     return dict(
@@ -199,15 +202,12 @@ def mpc_step(task_name: str, rk4_stages: str) -> dict:
 
 
 def substep_scan(task_name: str) -> dict:
-    import statistics
-
     import jax
-    import jax.numpy as jnp
     from mujoco import mjx
 
     import into_jax
     import tasks
-    from into_jax import dynamics, rollout
+    from into_jax import dynamics
 
     def scan_step(model, template, layout, n_substeps, x, u, physics=mjx.step):
         data = dynamics.state_to_data(template, layout, x).replace(
@@ -216,7 +216,7 @@ def substep_scan(task_name: str) -> dict:
         data, _ = jax.lax.scan(lambda d, _: (physics(model, d), None), data, None, n_substeps)
         return dynamics.data_to_state(data, layout), data
 
-    progs = {}
+    programs = {}
     for name in ("direct", "scan"):
         saved = dynamics.control_step
         if name == "scan":
@@ -225,31 +225,22 @@ def substep_scan(task_name: str) -> dict:
             task = tasks.get(task_name)
             ctrl = into_jax.make_controller("into", task)
             step = jax.jit(ctrl.step).lower(ctrl.init(), task.x0, jax.random.PRNGKey(0)).compile()
-            U3 = jnp.zeros((3, task.horizon, task.nu))
-            roll = jax.jit(lambda x, U, task=task: rollout.rollout_batch(task, x, U).X)
-            roll = roll.lower(task.x0, U3).compile()
+            roll = _bare_rollout(task)
             state, x, key = ctrl.init(), task.x0, jax.random.PRNGKey(0)
             for _ in range(20):  # a closed-loop state
                 u, state, _ = step(state, x, key)
                 x = task.step(x, u)
         finally:
             dynamics.control_step = saved
-        progs[name] = (step, (state, x, key), roll, (task.x0, U3))
-    times = {f"{n} {w}": [] for n in progs for w in ("step", "rollout")}
-    for _ in range(5):
-        for n, (step, args, roll, rargs) in progs.items():
-            for _ in range(20):
-                for w, fn, a in (("step", step, args), ("rollout", roll, rargs)):
-                    t0 = time.perf_counter()
-                    jax.block_until_ready(fn(*a))
-                    times[f"{n} {w}"].append(time.perf_counter() - t0)
-    med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
-    us = {n: float(p[0](*p[1])[0][0]) for n, p in progs.items()}
+        programs[f"{name} step"] = (step, (state, x, key))
+        programs[f"{name} rollout"] = roll
+    med = _interleaved_ms(programs)
+    us = {n: float(fn(*args)[0][0]) for n, (fn, args) in programs.items() if n.endswith("step")}
     return dict(
         medians_ms=med,
         step_direct_over_scan=med["direct step"] / med["scan step"],
         rollout_direct_over_scan=med["direct rollout"] / med["scan rollout"],
-        u=us,
+        u={n.split()[0]: v for n, v in us.items()},
     )
 
 

@@ -99,8 +99,8 @@ trace)
   echo "trace rc=$?"; grep -v -i warn "$OUT/trace.log" | tail -8
   ;;
 rk4)
-  # The InTO controller step with the RK4 stages unrolled (mjx.step, "auto" on a GPU)
-  # and rolled (dynamics.rolled_rk4_step): compile and run time (PERF.md section 17).
+  # The InTO controller step with the RK4 stages unrolled (mjx.step) and rolled
+  # (dynamics.rolled_rk4_step, "auto"): compile and run time (PERF.md section 17).
   timeout "${2:-240}" python3 -m benchmarks.compile_probe rk4-unroll --task cartpole \
     --out "$OUT/compile_probe_gpu_rk4.json" > "$OUT/rk4.log" 2>&1
   echo "rk4 rc=$?"; grep -v -i warn "$OUT/rk4.log" | tail -8

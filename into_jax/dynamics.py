@@ -13,9 +13,9 @@ tangent space; the four tasks here use hinge and slide joints only.
 
 For RK4 models, :func:`rolled_rk4_step` is ``mjx.step`` with the integrator's three
 later stages in a rolled loop instead of MJX's unrolled one: the same arithmetic in
-the same order (bitwise the same state), but one copy of ``mjx.forward`` in the
-program instead of three, which is what XLA's CPU compile time scales with
-(benchmarks/PERF.md section 17).
+the same order (the same state to float64 rounding), but two copies of
+``mjx.forward`` per step in the program instead of four, which is what XLA's compile
+time scales with (benchmarks/PERF.md section 17).
 """
 
 from __future__ import annotations
@@ -66,9 +66,9 @@ def data_to_state(data: mjx.Data, layout: StateLayout) -> jax.Array:
     return jnp.concatenate(parts)
 
 
-# MuJoCo's RK4 tableau (mj_RungeKutta): the sub-diagonal of A, the weights B, and the
-# stage times C (= A's row sums). numpy float64, as MJX keeps them, so that the
-# arithmetic below promotes exactly as MJX's does.
+# MuJoCo's RK4 tableau (mj_RungeKutta): the sub-diagonal of A (A's row sums too, so
+# also the stage times' fractions of the step) and the weights B. numpy float64, as
+# MJX keeps them, so that the arithmetic below promotes exactly as MJX's does.
 _RK4_A = np.array([0.5, 0.5, 1.0])
 _RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
@@ -97,9 +97,10 @@ def rolled_rk4_step(model: mjx.Model, data: mjx.Data) -> mjx.Data:
     qvel_i`` (``b = (1, 2, 2, 1) / 6``). MJX unrolls the three stages (three copies
     of ``forward`` in the compiled program); here they are one loop body. The
     operations are MJX's (``mujoco.mjx._src.forward.rungekutta4`` and ``_advance``,
-    mujoco-mjx 3.17) in the same order, so the result is the same bit for bit; the
-    returned data carries stage 4's derived quantities (contacts, forces), as MJX's
-    does. Only for models where :func:`rolled_rk4_applies` returns ``None``.
+    mujoco-mjx 3.17) in the same order, so the result is MJX's (x64 tests: to 1e-13;
+    bit for bit in a first probe); the returned data carries stage 4's derived
+    quantities (contacts, forces), as MJX's does. Only for models where
+    :func:`rolled_rk4_applies` returns ``None``.
 
     Args:
       model: the MJX model (RK4, ``na == 0``, hinge and slide joints).

@@ -207,7 +207,7 @@ class Task:
       cost_weights: informative ``{"Q": ..., "Q_T": ..., "R": ...}`` (may be empty);
         the cost functions, not these, define the task.
       rk4_stages: how an RK4 model's stages are compiled, ``"rolled"`` (one loop
-        body: :func:`into_jax.dynamics.rolled_rk4_step`, the same state bit for bit)
+        body: :func:`into_jax.dynamics.rolled_rk4_step`, MJX's state to rounding)
         or ``"unrolled"`` (``mjx.step``, MJX's own). The constructor's ``"auto"``
         resolves to ``"rolled"`` where the model allows it (RK4, no activations,
         hinge and slide joints), else ``"unrolled"``. Rolled, a cold InTO MPC step
