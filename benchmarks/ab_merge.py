@@ -9,7 +9,8 @@ K-sample rollout of the same task is timed in the same rounds, for the issue's
 search (:class:`into_jax.ilqg.ILQGParams`) beside the parallel one. ``--reuse both``
 adds the controllers that take iLQG's nominal trajectory from the previous step's
 prediction (``reuse_nominal``, :func:`into_jax.ilqg.nominal_trajectory`); that needs
-``--warm-steps`` of at least 1, so that the timed state carries a prediction.
+``--warm-steps`` of at least 1, so that the timed state carries a prediction. Every
+program is compiled with :func:`into_jax.compiler_options` (``{}`` on a GPU).
 
     python -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \\
         --out benchmarks/results/ab_merge_cpu_cartpole.json
@@ -92,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         for reuse in onoff[args.reuse]
     ]
     controllers = {}
+    opts = into_jax.compiler_options()  # the library's XLA options ({} on a GPU)
     for cand, merge, ls, reuse in settings:
         ctrl = into_jax.sampler_controller(
             task,
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             reuse_nominal=reuse,
             ilqg=make_params(line_search=ls),
         )
-        fn = jax.jit(lambda state, x, key, c=ctrl: _step(c, state, x, key))
+        fn = jax.jit(lambda state, x, key, c=ctrl: _step(c, state, x, key), compiler_options=opts)
         name = f"InTO step, candidates={cand}, merged={merge}"
         name += f", {ls}" if len(searches) > 1 else ""
         name += f", reuse={reuse}" if args.reuse == "both" else ""
@@ -119,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         # line search accepts alpha = 1 there more often than at x0 with a zero plan.
         # The first variant runs all but the last step; each variant runs the last one
         # itself, so that its state carries its own prediction (reuse_nominal).
-        first, plant = next(iter(variants.values())), jax.jit(task.step)
+        first, plant = next(iter(variants.values())), jax.jit(task.step, compiler_options=opts)
         state = next(iter(states.values()))
         for i in range(args.warm_steps - 1):
             u, state, _ = first(state, x, jax.random.fold_in(key, i))
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             reused = bool(variants[n](states[n], x, key)[2])
             print(f"{n}: the timed step reuses the predicted nominal: {reused}")
     V = jnp.zeros((K, task.horizon, task.nu))
-    roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost)
+    roll = jax.jit(lambda V, x: rollout_batch(task, x, V).inference_cost, compiler_options=opts)
     variants[f"rollout of K = {K}"] = roll.lower(V, x).compile()
 
     def args_of(name):

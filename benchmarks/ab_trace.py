@@ -16,6 +16,11 @@ compile is cold; the order of the revisions alternates over ``--rounds``. Progra
 * ``episode``: :func:`into_jax.run_episodes` over ``--seeds`` seeds of
   ``--episode-steps`` steps (the benchmark CLI's program).
 
+Each revision compiles with its own XLA options: :func:`into_jax.compiler_options`
+where it has them (passed to its ``make_mpc_step`` where that takes them), else none.
+``REV[no-options]`` (e.g. ``--revs 'worktree[no-options],worktree'``) is that revision
+compiled without them: the options' effect alone, on one tree.
+
 Printed per run: tracing and lowering (``jit(...).lower()``), the whole compile (that
 plus XLA's ``compile()``), and a check value computed by the compiled program (the
 first control, or the seeds' total costs), which must agree between revisions.
@@ -24,6 +29,7 @@ first control, or the seeds' total costs), which must agree between revisions.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import statistics
@@ -35,6 +41,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAMS = ("step", "control", "episode")
+NO_OPTIONS = "[no-options]"  # a revision compiled without its XLA options
 
 
 def _inner(args: argparse.Namespace) -> dict:
@@ -48,17 +55,22 @@ def _inner(args: argparse.Namespace) -> dict:
     task = tasks.get(args.task)
     ctrl = into_jax.make_controller(args.method, task)
     key = jax.random.PRNGKey(0)
+    # Each revision's own XLA options (none before into_jax.compiler_options existed).
+    has = hasattr(into_jax, "compiler_options") and not args.no_options
+    options = into_jax.compiler_options() if has else {}
     if args.program == "episode":
         x0s, keys = into_jax.seed_inputs(task, list(range(args.seeds)))
         fn = jax.jit(
-            lambda a, b: into_jax.run_episodes(task, ctrl, a, b, args.episode_steps).total_cost
+            lambda a, b: into_jax.run_episodes(task, ctrl, a, b, args.episode_steps).total_cost,
+            compiler_options=options,
         )
         call = (x0s, keys)
     elif args.program == "step":
-        fn = into_jax.make_mpc_step(task, ctrl)
+        takes = "compiler_options" in inspect.signature(into_jax.make_mpc_step).parameters
+        fn = into_jax.make_mpc_step(task, ctrl, **(dict(compiler_options=options) if takes else {}))
         call = (ctrl.init(), task.x0, key)
     else:
-        fn = jax.jit(ctrl.step)
+        fn = jax.jit(ctrl.step, compiler_options=options)
         call = (ctrl.init(), task.x0, key)
     t0 = time.perf_counter()
     lowered = fn.lower(*call)
@@ -70,6 +82,7 @@ def _inner(args: argparse.Namespace) -> dict:
     return dict(
         trace_s=trace_s,
         compile_s=compile_s,
+        compiler_options=options,
         check=np.asarray(check).ravel().tolist(),
         device=str(jax.devices()[0]),
         jax=jax.__version__,
@@ -109,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="JSON of every run and the medians")
     p.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--program", help=argparse.SUPPRESS)
+    p.add_argument("--no-options", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.inner:
         print(json.dumps(_inner(args)))
@@ -128,13 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     env = {**os.environ, "JAX_ENABLE_COMPILATION_CACHE": "false"}
     runs: dict[str, dict[str, list[dict]]] = {q: {r: [] for r in revs} for q in programs}
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {r: _package(r, Path(tmp)) for r in revs}
+        paths = {r: _package(r.removesuffix(NO_OPTIONS), Path(tmp)) for r in revs}
         for r_i in range(args.rounds):
             for q in programs:
                 for rev in revs if r_i % 2 == 0 else revs[::-1]:
                     cmd = [sys.executable, str(Path(__file__).resolve()), "--inner"]
                     cmd += ["--program", q, "--task", args.task, "--method", args.method]
                     cmd += ["--seeds", str(args.seeds), "--episode-steps", str(args.episode_steps)]
+                    cmd += ["--no-options"] if rev.endswith(NO_OPTIONS) else []
                     proc = subprocess.run(
                         cmd,
                         env={**env, "PYTHONPATH": _path_first(paths[rev])},

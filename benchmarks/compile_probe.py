@@ -5,11 +5,13 @@
     python -m benchmarks.compile_probe rk4-unroll --task cartpole
     python -m benchmarks.compile_probe substep-scan --task cartpole
     python -m benchmarks.compile_probe mpc-step --task cartpole --rk4-stages rolled
+    python -m benchmarks.compile_probe widths --task cartpole
 
 * ``pieces``: tracing and XLA compile of pieces alone: one physics step, a K = 1 and a
   13-wide rollout, ``jacfwd`` of one step, ``linearize`` over the horizon.
 * ``options``: the controller's step (recommended InTO) lowered once and compiled with
-  each XLA option set; compile time, the median of 30 calls, and the size of the
+  each XLA option set; compile time, the median call time (all timed interleaved,
+  5 rounds x 20 calls), and the size of the
   optimised HLO (lines, fusions).
 * ``rk4-unroll``: the same step with the RK4 stages unrolled (``mjx.step``, MJX's own
   ``unroll=3``) and rolled (the task option ``rk4_stages="rolled"``, PERF.md section
@@ -22,6 +24,8 @@
 
 * ``mpc-step``: one cold compile of ``make_mpc_step`` with ``--rk4-stages``, tracing
   apart from XLA, and the median of 30 calls; one process per compile.
+* ``widths``: bare rollouts of K = 1, 3 and 13 and the InTO controller step, timed
+  interleaved: what a batch costs against its width (PERF.md section 18).
 
 The persistent compilation cache is off in every mode, so each compile is cold.
 """
@@ -40,6 +44,7 @@ OPTIONS = (
     {"xla_llvm_disable_expensive_passes": True},
     {"xla_backend_optimization_level": 1},
     {"xla_cpu_parallel_codegen_split_count": 2},
+    {"xla_cpu_use_fusion_emitters": False},  # into_jax.compiler_options() on the CPU
 )
 
 
@@ -77,17 +82,39 @@ def _interleaved_ms(programs: dict, rounds: int = 5, calls: int = 20) -> dict[st
     return {name: statistics.median(t) * 1e3 for name, t in times.items()}
 
 
-def _bare_rollout(task):
-    """The compiled bare 3-sample rollout of ``task`` (the InTO step's yardstick) and
-    its arguments."""
+def _bare_rollout(task, K: int = 3, compiler_options=None):
+    """The compiled bare ``K``-sample rollout of ``task`` (3: the InTO step's yardstick)
+    and its arguments."""
     import jax
     import jax.numpy as jnp
 
     from into_jax import rollout
 
-    U3 = jnp.zeros((3, task.horizon, task.nu))
-    roll = jax.jit(lambda x, U: rollout.rollout_batch(task, x, U).X)
-    return roll.lower(task.x0, U3).compile(), (task.x0, U3)
+    U = jnp.zeros((K, task.horizon, task.nu))
+    roll = jax.jit(
+        lambda x, U: rollout.rollout_batch(task, x, U).X, compiler_options=compiler_options
+    )
+    return roll.lower(task.x0, U).compile(), (task.x0, U)
+
+
+def widths(task_name: str) -> dict:
+    """What a rollout batch costs against its width: bare rollouts of K = 1, 3 and 13
+    (13: the parallel line search's 10 steps beside the paper's 3 samples) and the InTO
+    controller step at ``x0``, all with the library's XLA options, timed interleaved."""
+    import jax
+
+    import into_jax
+    import tasks
+
+    task = tasks.get(task_name)
+    opts = into_jax.compiler_options()
+    ctrl = into_jax.make_controller("into", task)
+    args = (ctrl.init(), task.x0, jax.random.PRNGKey(0))
+    programs = {"InTO step": (jax.jit(ctrl.step, compiler_options=opts), args)}
+    for K in (1, 3, 13):
+        programs[f"rollout K={K}"] = _bare_rollout(task, K, opts)
+    med = _interleaved_ms(programs)
+    return dict(compiler_options=opts, run_ms=med)
 
 
 def _hlo_size(compiled) -> dict:
@@ -134,14 +161,16 @@ def options(task_name: str) -> list[dict]:
     t0 = time.perf_counter()
     lowered = step.lower(*args)
     trace_s = time.perf_counter() - t0
-    rows = []
-    for opts in OPTIONS:
+    rows, programs = [], {}
+    for i, opts in enumerate(OPTIONS):
         t0 = time.perf_counter()
         compiled = lowered.compile(opts) if opts else lowered.compile()
         xla_s = time.perf_counter() - t0
-        row = dict(options=opts, trace_s=trace_s, xla_s=xla_s, run_ms=_median_ms(compiled, args))
+        programs[i] = (compiled, args)
+        row = dict(options=opts, trace_s=trace_s, xla_s=xla_s)
         rows.append({**row, **_hlo_size(compiled), "u": float(compiled(*args)[0][0])})
-    return rows
+    med = _interleaved_ms(programs)  # run times interleaved: load drifts hit all alike
+    return [{**row, "run_ms": med[i]} for i, row in enumerate(rows)]
 
 
 def rk4_unroll(task_name: str) -> dict:
@@ -246,7 +275,9 @@ def substep_scan(task_name: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.compile_probe", description=__doc__)
-    p.add_argument("mode", choices=("pieces", "options", "rk4-unroll", "substep-scan", "mpc-step"))
+    p.add_argument(
+        "mode", choices=("pieces", "options", "rk4-unroll", "substep-scan", "mpc-step", "widths")
+    )
     p.add_argument(
         "--rk4-stages",
         default="auto",
@@ -262,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.mode == "mpc-step":
         result = mpc_step(args.task, args.rk4_stages)
     else:
-        modes = {"pieces": pieces, "options": options, "rk4-unroll": rk4_unroll}
+        modes = {"pieces": pieces, "options": options, "rk4-unroll": rk4_unroll, "widths": widths}
         result = {**modes, "substep-scan": substep_scan}[args.mode](args.task)
     for row in result if isinstance(result, list) else [result]:
         print(json.dumps(row))

@@ -53,8 +53,12 @@ def min_distances(task, X: np.ndarray, names_a, names_b) -> np.ndarray:
 def _episodes(task, controller, num_steps):
     """The seed-batched episode program, built as ``into-bench run`` builds it."""
     from into_jax import mpc
+    from into_jax.compiler import compiler_options
 
-    return jax.jit(lambda x0s, keys: mpc.run_episodes(task, controller, x0s, keys, num_steps))
+    return jax.jit(
+        lambda x0s, keys: mpc.run_episodes(task, controller, x0s, keys, num_steps),
+        compiler_options=compiler_options(),
+    )
 
 
 def main(argv=None):

@@ -116,6 +116,7 @@ def run_group(task, rows, num_samples, seeds, steps, ess: bool):
     import jax.numpy as jnp
 
     import into_jax
+    from into_jax.compiler import compiler_options
 
     x0s, keys = into_jax.seed_inputs(task, seeds)
     cols = {f: jnp.asarray([r[f] for r in rows], jnp.float32) for f in FIELDS[:4]}
@@ -138,7 +139,7 @@ def run_group(task, rows, num_samples, seeds, steps, ess: bool):
         )
         return into_jax.run_episodes(task, controller, x0s, keys, steps)
 
-    program = jax.jit(jax.vmap(episodes))
+    program = jax.jit(jax.vmap(episodes), compiler_options=compiler_options())
     t0 = time.perf_counter()
     compiled = program.lower(cols).compile()
     compile_s = time.perf_counter() - t0

@@ -50,8 +50,12 @@ def _lower_and_compile(jitted, *args):
 
 
 def _time(fn, *args, repeats):
-    """(compile seconds, median call seconds, trace + lowering seconds)."""
-    compiled, compile_s, trace_s = _lower_and_compile(jax.jit(fn), *args)
+    """(compile seconds, median call seconds, trace + lowering seconds); compiled with
+    the library's XLA options (:func:`into_jax.compiler_options`)."""
+    from into_jax.compiler import compiler_options
+
+    jitted = jax.jit(fn, compiler_options=compiler_options())
+    compiled, compile_s, trace_s = _lower_and_compile(jitted, *args)
     jax.block_until_ready(compiled(*args))
     times = []
     for _ in range(repeats):
@@ -195,7 +199,9 @@ def _write_json(path, obj) -> None:
 def ratio_values(rows: list[dict]) -> list[dict]:
     """The ratios of one run as ``dict(task, name, value, text)``; ``text`` is the line
     :func:`ratios` prints. Names: ``sampler/floor K=.. T=..``, ``backward pass/rollout``,
-    ``mpc step: M/paper`` (paper's time over ours: > 1 is faster), ``M S seeds/1 seed``."""
+    ``mpc step: M/rollout K=..`` (the MPC step over a bare rollout of the method's ``K``
+    samples, where the floor sweep has that ``K``), ``mpc step: M/paper`` (paper's time
+    over ours: > 1 is faster), ``M S seeds/1 seed``."""
     out = []
     by = {(r["task"], r["what"], r["K"], r["T"]): r for r in rows}
 
@@ -220,6 +226,18 @@ def ratio_values(rows: list[dict]) -> list[dict]:
             if f:
                 v = r["median_s"] / f["median_s"]
                 add(task, "backward pass/rollout", v, f"{task}: backward pass / rollout: {v:.2f}x")
+        if what.startswith("mpc step: "):
+            # Issue 13's yardstick: one bare K-sample rollout of the same task (the
+            # floor sweep's "rollout + costs" row at the method's K; target <= 2.5x).
+            f = by.get((task, "rollout + costs", K, T))
+            if f and K > 0:
+                v = r["median_s"] / f["median_s"]
+                add(
+                    task,
+                    f"{what}/rollout K={K}",
+                    v,
+                    f"{task}: {what} / bare rollout of K={K}: {v:.2f}x",
+                )
         if what.startswith("mpc step: ") and r.get("paper_s"):
             v = r["paper_s"] / r["median_s"]
             add(
@@ -231,28 +249,24 @@ def ratio_values(rows: list[dict]) -> list[dict]:
             )
         if what.startswith("episodes: ") and r.get("seeds", 1) > 1:
             one = [
-                q
-                for q in rows
-                if q["task"] == task
-                and q.get("method") == r.get("method")
-                and q.get("seeds") == 1
-                and q["what"].startswith("episodes: ")
+                q for q in rows if q["task"] == task and q["what"] == what and q.get("seeds") == 1
             ]
             if one:
                 v = r["median_s"] / one[0]["median_s"]
+                method = r.get("method", what.removeprefix("episodes: "))
                 add(
                     task,
-                    f"{r['method']} {r['seeds']} seeds/1 seed",
+                    f"{method} {r['seeds']} seeds/1 seed",
                     v,
-                    f"{task}: {r['method']} {r['seeds']} seeds / 1 seed "
+                    f"{task}: {method} {r['seeds']} seeds / 1 seed "
                     f"({r['episode_steps']} steps): {v:.2f}x",
                 )
     return out
 
 
 def ratios(rows: list[dict]) -> list[str]:
-    """Side-by-side ratios of one run: sampler / floor, backward pass / rollout, InTO /
-    paper, S seeds / 1 seed."""
+    """Side-by-side ratios of one run: sampler / floor, backward pass / rollout, MPC step
+    / rollout, MPC step / paper, S seeds / 1 seed."""
     return [r["text"] for r in ratio_values(rows)]
 
 

@@ -143,6 +143,7 @@ def run_pair(
     import numpy as np
 
     from into_jax import mpc
+    from into_jax.compiler import compiler_options
     from into_jax.sharding import run_episodes_sharded
 
     task, controller = build(pair)
@@ -156,7 +157,8 @@ def run_pair(
         fn = jax.jit(
             lambda x0s, keys: run_episodes_sharded(
                 task, controller, x0s, keys, num_steps, devices=devices
-            )
+            ),
+            compiler_options=compiler_options(devices[0].platform),
         )
         t0 = time.perf_counter()
         compiled = fn.lower(x0s, keys).compile()
@@ -171,7 +173,9 @@ def run_pair(
     if step_calls > 0:
         skey = _program_key(settings, 1, device)
         if skey not in _STEPS:
-            step = mpc.make_mpc_step(task, controller)
+            step = mpc.make_mpc_step(
+                task, controller, compiler_options=compiler_options(devices[0].platform)
+            )
             t0 = time.perf_counter()
             jax.block_until_ready(step(controller.init(), x0s[0], keys[0]))
             _STEPS[skey] = (step, time.perf_counter() - t0)
@@ -191,6 +195,7 @@ def run_pair(
         n_dev=n_dev,
         median_step=median_step,
         step_compile=step_compile,
+        compiler_options=compiler_options(devices[0].platform),
     )
 
 
@@ -210,9 +215,11 @@ def episode_records(
     step_compile: float | None,
     traced: Sequence[str] = (),
     batched_variants: int = 1,
+    compiler_options: dict | None = None,
 ) -> list[dict]:
     """One record per seed of ``pair`` from its ``EpisodeResult`` (host arrays,
-    leading axis the seeds); ``max_steps``: the loop iterations the batch ran."""
+    leading axis the seeds); ``max_steps``: the loop iterations the batch ran;
+    ``compiler_options``: the XLA options the episode program was compiled with."""
     import numpy as np
 
     steps = np.asarray(result.steps)
@@ -241,6 +248,9 @@ def episode_records(
             costs=getattr(task, "costs", None),
             # How the RK4 stages were compiled: it changes compile and step times only.
             rk4_stages=getattr(task, "rk4_stages", None),
+            # XLA options of the episode program (into_jax.compiler_options): compile
+            # and step times only.
+            compiler_options=dict(compiler_options or {}),
             planning_time_s=batch_s * n / max_steps,
             batch_time_s=batch_s,
             num_seeds_in_batch=len(seeds),
@@ -362,6 +372,7 @@ def run_group(
     import numpy as np
 
     from into_jax import methods, mpc
+    from into_jax.compiler import compiler_options
     from into_jax.sharding import run_episodes_sharded
 
     first = pairs[0]
@@ -382,6 +393,7 @@ def run_group(
     static = fingerprint({"static": _static_key(first, settings[first.key]), "traced": traced})
     pkey = ("variants", static, len(pairs), len(seeds), str(device), n_dev)
     reused = pkey in _PROGRAMS
+    options = compiler_options(devices[0].platform)
     if not reused:
 
         def program(cols, x0s, keys):
@@ -393,7 +405,7 @@ def run_group(
 
         t0 = time.perf_counter()
         try:
-            lowered = jax.jit(program).lower(cols, x0s, keys)
+            lowered = jax.jit(program, compiler_options=options).lower(cols, x0s, keys)
         except (ValueError, TypeError) as err:  # a check that traced values cannot pass
             raise BatchUnsupported(f"{first.key} and its variants: {err}") from err
         compiled = lowered.compile()
@@ -417,7 +429,7 @@ def run_group(
                 u, state, info = controller_of(hp).step(state, x, key)
                 return u, state, info, task.step(x, u)
 
-            step = jax.jit(mpc_step)
+            step = jax.jit(mpc_step, compiler_options=options)
             t0 = time.perf_counter()
             jax.block_until_ready(step(row(0), build(first)[1].init(), x0s[0], keys[0]))
             _STEPS[skey] = (step, time.perf_counter() - t0)
@@ -445,6 +457,7 @@ def run_group(
             step_compile=step_compile,
             traced=traced,
             batched_variants=len(pairs),
+            compiler_options=options,
         )
         if on_records is not None:
             on_records(pair, recs)

@@ -48,11 +48,15 @@ def record(
     import jax
 
     from into_jax import mpc
+    from into_jax.compiler import compiler_options
 
     write = _writer()  # fail early, before the slow compile
     num_steps = int(steps or task.episode_steps)
     x0s, keys = mpc.seed_inputs(task, [seed])
-    episode = jax.jit(lambda x0, key: mpc.run_episode(task, controller, x0, key, num_steps))
+    episode = jax.jit(
+        lambda x0, key: mpc.run_episode(task, controller, x0, key, num_steps),
+        compiler_options=compiler_options(),
+    )
     result = jax.device_get(episode(x0s[0], keys[0]))
     n = int(result.steps)
     X = result.X[: n + 1 : every]

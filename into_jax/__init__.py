@@ -5,7 +5,10 @@ Public API::
     import into_jax, tasks
     task = tasks.get("cartpole")
     controller = into_jax.make_controller("into", task)
-    episode = jax.jit(lambda x0, key: into_jax.run_episode(task, controller, x0, key))
+    episode = jax.jit(
+        lambda x0, key: into_jax.run_episode(task, controller, x0, key),
+        compiler_options=into_jax.compiler_options(),  # on the CPU: compiles faster
+    )
     result = episode(task.x0, jax.random.PRNGKey(0))
 
 Names: ``into_jax.into``, ``mppi``, ``naive``, ``ps``, ``cem``, ``gradshoot`` and
@@ -25,6 +28,7 @@ import_mjx_quietly()  # before any module below imports mujoco.mjx
 from into_jax import (
     adaptive,
     checks,
+    compiler,
     derivatives,
     dynamics,
     ilqg,
@@ -44,6 +48,7 @@ from into_jax import (
 from into_jax.adaptive import into_adaptive
 from into_jax.cache import enable_compilation_cache
 from into_jax.cem import cem
+from into_jax.compiler import compiler_options
 from into_jax.controller import Controller, PlanState, Prediction, shift_plan
 from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
@@ -76,6 +81,8 @@ __all__ = [
     "adaptive",
     "cem",
     "checks",
+    "compiler",
+    "compiler_options",
     "derivatives",
     "dynamics",
     "enable_compilation_cache",

@@ -64,6 +64,29 @@ def step_jacobians(task: Task, x: jax.Array, u: jax.Array) -> tuple[jax.Array, j
     return jax.jacfwd(task.step, argnums=(0, 1))(x, u)
 
 
+def trajectory_jacobians(task: Task, X: jax.Array, U: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(A [T, nx, nx], B [T, nx, nu])`` at every ``(X[t], U[t])`` by ``jax.jacfwd``.
+
+    ``X: [T, nx]``, ``U: [T, nu]``. The same derivatives, by the same arithmetic, as
+    ``vmap`` over ``T`` of :func:`step_jacobians`, in the other order: ``jacfwd``
+    through the time-batched step ``F = vmap(f)`` of one offset ``dz = (dx, du)``
+    added at every ``t``. The steps are independent, so ``dF_t/dz`` is
+    ``[A_t B_t]``: the ``nx + nu`` tangent directions of ``jacfwd``, each given at
+    every ``t`` at once. Why this order: JAX batches the step's jaxpr over ``T``
+    before differentiating it, so the large ``jvp`` jaxpr is batched once (over the
+    directions) instead of twice. That halved the tracing of the InTO step on the CPU
+    (PERF.md section 18).
+    """
+    nx = X.shape[-1]
+    F = jax.vmap(task.step)
+
+    def offset(dz: jax.Array) -> jax.Array:  # [nx + nu] -> [T, nx]
+        return F(X + dz[:nx], U + dz[nx:].astype(U.dtype))
+
+    J = jax.jacfwd(offset)(jnp.zeros(nx + U.shape[-1], X.dtype))  # [T, nx, nx + nu]
+    return J[..., :nx], J[..., nx:]
+
+
 def step_jacobians_central(
     task: Task, x: jax.Array, u: jax.Array, eps: float
 ) -> tuple[jax.Array, jax.Array]:
@@ -95,11 +118,11 @@ def linearize(
 
     Args:
       X: states ``[T+1, nx]`` (the last is unused). U: controls ``[T, nu]``.
-      method: ``"jacfwd"`` (forward mode through MJX) or ``"central"``
-        (:func:`step_jacobians_central`, relative step ``eps``).
+      method: ``"jacfwd"`` (forward mode through MJX, :func:`trajectory_jacobians`)
+        or ``"central"`` (:func:`step_jacobians_central`, relative step ``eps``).
     """
     if method == "jacfwd":
-        A, B = jax.vmap(step_jacobians, in_axes=(None, 0, 0))(task, X[:-1], U)
+        A, B = trajectory_jacobians(task, X[:-1], U)
     elif method == "central":
         A, B = jax.vmap(step_jacobians_central, in_axes=(None, 0, 0, None))(task, X[:-1], U, eps)
     else:

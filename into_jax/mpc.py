@@ -145,14 +145,27 @@ class _EpisodeCarry(NamedTuple):
     diag: StepDiagnostics
 
 
-def make_mpc_step(task: Task, controller: Controller) -> Callable:
-    """Jitted ``(state, x, key) -> (u, state, info, x_next)``: plan, then step the plant."""
+def make_mpc_step(
+    task: Task, controller: Controller, *, compiler_options: dict | None = None
+) -> Callable:
+    """Jitted ``(state, x, key) -> (u, state, info, x_next)``: plan, then step the plant.
+
+    ``compiler_options``: XLA options of the program, e.g. :func:`into_jax.compiler_options`
+    (on the CPU: XLA's older fusion emitter, which compiles MJX programs faster, with the
+    same results). JAX accepts them only on a top-level ``jax.jit``: with them, the
+    returned function cannot be called inside another ``jit``, ``scan`` or ``vmap``
+    trace. ``None`` (the default): none, and it can.
+    """
+    if compiler_options is not None and not isinstance(compiler_options, dict):
+        raise TypeError(
+            f"compiler_options: expected a dict or None, got {type(compiler_options).__name__}"
+        )
 
     def mpc_step(state, x, key):
         u, state, info = controller.step(state, x, key)
         return u, state, info, task.step(x, u)
 
-    return jax.jit(mpc_step)
+    return jax.jit(mpc_step, compiler_options=compiler_options)
 
 
 def as_state(x: Any, arg: str = "x0") -> jax.Array:

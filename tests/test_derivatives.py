@@ -28,6 +28,11 @@ def _jacobians_x64(task):
     return out
 
 
+def _jacobians_x64_of(task):
+    with jax.enable_x64(True):
+        return _jacobians_x64(task)
+
+
 def _c_data(m, x, u):
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = x[:2], x[2:]
@@ -110,6 +115,21 @@ def test_linearize_vmaps_over_time_and_guards_nonfinite():
     lin_nan = linearize(X.at[2].set(jnp.nan), U)
     assert bool(lin_nan.nonfinite)
     assert bool(jnp.all(jnp.isfinite(lin_nan.A))) and bool(jnp.all(jnp.isfinite(lin_nan.B)))
+
+
+def test_linearize_equals_jacfwd_at_each_step_x64():
+    # linearize differentiates the time-batched step (trajectory_jacobians): the same
+    # Jacobians as jacfwd of the step at each (x_t, u_t) alone.
+    with jax.enable_x64(True):
+        task = cartpole.make()
+        X = jnp.asarray([x for x, _ in POINTS] + [POINTS[0][0]], jnp.float64)
+        U = jnp.asarray([u for _, u in POINTS], jnp.float64)
+        lin = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
+        assert lin.A.dtype == jnp.float64 and lin.A.shape == (3, 4, 4)
+        assert lin.B.shape == (3, 4, 1)
+    for t, (A, B) in enumerate(_jacobians_x64_of(task)):
+        np.testing.assert_allclose(np.asarray(lin.A[t]), A, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(lin.B[t]), B, rtol=1e-12, atol=1e-12)
 
 
 def test_quadratize_matches_closed_form():

@@ -12,6 +12,10 @@ def _rows():
         dict(task="cartpole", what="floor: bare steps", K=8, T=75, median_s=0.010, compile_s=3.0),
         dict(task="cartpole", what="sampler step", K=8, T=75, median_s=0.012, compile_s=4.0),
         dict(task="finger", what="backward pass", K=1, T=50, median_s=0.002, compile_s=1.0),
+        dict(task="cartpole", what="rollout + costs", K=3, T=75, median_s=0.020, compile_s=1.0),
+        dict(task="cartpole", what="mpc step: into", K=3, T=75, median_s=0.030, compile_s=9.0),
+        # No rollout at K = 10: no step/rollout ratio for it.
+        dict(task="finger", what="mpc step: into", K=10, T=50, median_s=0.030, compile_s=9.0),
     ]
 
 
@@ -23,6 +27,9 @@ def test_backward_pass_over_rollout_ratio_and_json_summary(tmp_path):
     # No rollout row for finger: no ratio rather than a wrong one.
     assert ("finger", "backward pass/rollout") not in values
     assert "cartpole: backward pass / rollout: 0.25x" in perf.ratios(rows)
+    assert values[("cartpole", "mpc step: into/rollout K=3")] == 0.030 / 0.020
+    assert "cartpole: mpc step: into / bare rollout of K=3: 1.50x" in perf.ratios(rows)
+    assert not any(task == "finger" and "/rollout K=" in name for task, name in values)
 
     path = tmp_path / "summary.json"
     perf._write_json(path, perf.summary(dict(jax="x"), rows))
