@@ -55,7 +55,9 @@ def compiler_options(backend: str | None = None) -> dict[str, bool]:
         import jax
 
         backend = jax.default_backend()
-    elif not isinstance(backend, str) or backend not in BACKENDS:
+    elif not isinstance(backend, str):
+        raise TypeError(f"backend: expected a str or None, got {type(backend).__name__}")
+    elif backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {BACKENDS} or None, got {backend!r}")
     if backend == "cpu" and _cpu_options_known():
         return dict(CPU_COMPILER_OPTIONS)

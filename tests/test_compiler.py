@@ -25,9 +25,11 @@ def test_options_per_backend():
     # A fresh dict each call: changing one changes nothing else.
     compiler.compiler_options("cpu")["xla_cpu_use_fusion_emitters"] = True
     assert compiler.CPU_COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}
-    for bad in ("npu", "CPU", 3):
+    for bad in ("npu", "CPU"):
         with pytest.raises(ValueError, match="backend: must be one of"):
             compiler.compiler_options(bad)
+    with pytest.raises(TypeError, match="backend: expected a str or None, got int"):
+        compiler.compiler_options(3)
 
 
 def test_an_option_this_jaxlib_does_not_know_is_not_passed(monkeypatch):
