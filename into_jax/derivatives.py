@@ -74,8 +74,8 @@ def trajectory_jacobians(task: Task, X: jax.Array, U: jax.Array) -> tuple[jax.Ar
     ``[A_t B_t]``: the ``nx + nu`` tangent directions of ``jacfwd``, each given at
     every ``t`` at once. Why this order: JAX batches the step's jaxpr over ``T``
     before differentiating it, so the large ``jvp`` jaxpr is batched once (over the
-    directions) instead of twice. That halved the tracing of the InTO step on the CPU
-    (PERF.md section 18).
+    directions) instead of twice. The InTO MPC step's tracing fell to 0.58x on the CPU
+    and 0.74x on one H200 (PERF.md section 18).
     """
     nx = X.shape[-1]
     F = jax.vmap(task.step)

@@ -28,11 +28,6 @@ def _jacobians_x64(task):
     return out
 
 
-def _jacobians_x64_of(task):
-    with jax.enable_x64(True):
-        return _jacobians_x64(task)
-
-
 def _c_data(m, x, u):
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = x[:2], x[2:]
@@ -127,7 +122,8 @@ def test_linearize_equals_jacfwd_at_each_step_x64():
         lin = fast_jit(lambda X, U: derivatives.linearize(task, X, U))(X, U)
         assert lin.A.dtype == jnp.float64 and lin.A.shape == (3, 4, 4)
         assert lin.B.shape == (3, 4, 1)
-    for t, (A, B) in enumerate(_jacobians_x64_of(task)):
+        jacobians = _jacobians_x64(task)
+    for t, (A, B) in enumerate(jacobians):
         np.testing.assert_allclose(np.asarray(lin.A[t]), A, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.asarray(lin.B[t]), B, rtol=1e-12, atol=1e-12)
 
