@@ -286,9 +286,25 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
     p.add_argument(
         "--batch-variants",
         action=argparse.BooleanOptionalAction,
-        default=False,
-        help="run variants of a method that differ only in traced hyperparameters as one "
-        "compiled program (default: on for ablate, off for run and quick)",
+        default=None,
+        help="run the pairs of a task whose controllers are sampler configurations (into, "
+        "mppi, naive, ps, ilqg, ...) and differ only in traceable settings as one compiled "
+        "program (default: on for ablate, and for run and quick wherever the device is not "
+        "a CPU)",
+    )
+    p.add_argument(
+        "--compile-workers",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="trace all the run's episode programs first and compile them in N threads "
+        "at once (for a GPU host with cores to spare; default 1: one after another)",
+    )
+    p.add_argument(
+        "--gpu-command-buffers",
+        action="store_true",
+        help=f"append {GPU_COMMAND_BUFFER_FLAGS!r} to XLA_FLAGS before JAX starts (XLA's "
+        "command buffers for loops and conditionals on a GPU: fewer kernel launches)",
     )
     p.add_argument(
         "--watchdog-minutes",
@@ -423,6 +439,7 @@ def _prepare_run(
             cache_dir=cache_dir,
             progress=not args.no_progress,
             batch_variants=args.batch_variants,
+            compile_workers=args.compile_workers,
             watchdog_minutes=args.watchdog_minutes,
         )
         return runner.execute(parser, opts, pairs, argv)
@@ -612,10 +629,33 @@ COMMANDS = {
 }
 
 
+# XLA's command buffers (CUDA graphs) for while loops and conditionals, from the
+# smallest graph on: the episode's control-step loop and iLQG's loops become graphs.
+GPU_COMMAND_BUFFER_FLAGS = (
+    "--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL --xla_gpu_graph_min_graph_size=1"
+)
+
+
+def use_gpu_command_buffers() -> None:
+    """Appends :data:`GPU_COMMAND_BUFFER_FLAGS` to ``XLA_FLAGS``; JAX reads it when its
+    backend starts, so this must run before JAX is imported (the CLI does it in
+    :func:`main`; the library never sets ``XLA_FLAGS``)."""
+    if "jax" in sys.modules:
+        print(
+            "into-bench: --gpu-command-buffers has no effect: JAX was imported before it",
+            file=sys.stderr,
+        )
+        return
+    flags = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = f"{flags} {GPU_COMMAND_BUFFER_FLAGS}".strip()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "gpu_command_buffers", False):
+        use_gpu_command_buffers()
     if args.command == "video" and "mujoco" not in sys.modules:
         # Headless rendering: MuJoCo picks its GL backend when it is first imported.
         os.environ.setdefault("MUJOCO_GL", "egl")

@@ -14,14 +14,21 @@ compiled episode programs (:data:`_PROGRAMS`) and jitted MPC steps for step timi
 caught in-process) reuse them instead of re-tracing MJX, which costs far more than
 XLA's compile (and is not covered by the persistent compilation cache).
 
-Variants in one program (``RunOptions.batch_variants``, on for ``ablate``):
-:func:`group_pairs` puts pairs of one sampler-based method (:data:`TRACEABLE`) that
-agree on everything static (task and its config, episode steps, seeds, ``num_samples``,
-iLQG's settings, every hyperparameter that is not a traced input) into one group;
-:func:`run_group` runs a group as ONE compiled program, a ``vmap`` over the variants
-of the seeds' episodes, with the hyperparameters that differ within the group as
-traced inputs of :func:`into_jax.sampling.sampler_controller` (as
-:mod:`benchmarks.fidelity` does). Each pair still gets its own part file and records.
+Variants in one program (``RunOptions.batch_variants``, on for ``ablate`` and, for
+``run``, wherever the device is not a CPU): :func:`group_pairs` puts pairs whose
+controllers are configurations of :func:`into_jax.sampling.sampler_controller` (the
+methods with a ``sampler_form``: ``into``, ``mppi``, ``naive``, ``ps``, ``ilqg``,
+``into-adaptive``) and agree on everything static (task and its config, episode
+steps, seeds, iLQG's settings, every setting that is not a traced input) into one
+group, of one method or several; :func:`run_group` runs a group as ONE compiled
+program, a ``vmap`` over the variants of the seeds' episodes, with the settings that
+differ traced (:func:`into_jax.sampling.batch_forms`; sample counts padded to the
+largest). Each pair still gets its own part file and records, and its per-step time
+from its own program (:func:`own_step_time`).
+
+Compiles ahead (``RunOptions.compile_workers > 1``): the run's episode programs are
+traced one after another and compiled in a pool of threads (:func:`prepare`), so that
+their XLA compiles overlap on a machine with cores to spare (a GPU host).
 
 :class:`Watchdog` (``RunOptions.watchdog_minutes``) is a thread that reports a pair
 with no progress (no pair started or finished) for that long, without stopping it.
@@ -30,8 +37,6 @@ with no progress (no pair started or finished) for that long, without stopping i
 from __future__ import annotations
 
 import faulthandler
-import functools
-import math
 import os
 import secrets
 import sys
@@ -62,7 +67,10 @@ class RunOptions(NamedTuple):
     label: str | None  # None: default_label()
     cache_dir: str  # recorded in the manifest
     progress: bool = True
-    batch_variants: bool = False  # group_pairs: traced-hyperparameter variants in one program
+    # group_pairs: variants (of one method or several) in one program; None: on wherever
+    # the device is not a CPU (on a CPU the batch computes every variant's union).
+    batch_variants: bool | None = False
+    compile_workers: int = 1  # > 1: compile the episode programs ahead in threads
     watchdog_minutes: float = DEFAULT_WATCHDOG_MINUTES  # 0: no watchdog
 
 
@@ -100,13 +108,64 @@ def validate_pairs(parser, pairs: Sequence[Pair], seeds: Sequence[int]) -> dict[
 
 
 # Compiled programs of this process, keyed by the pair's settings (without the seed
-# values), the number of seeds and the device (see the module docstring).
+# values), the number of seeds and the device (see the module docstring). _PENDING holds
+# the compiles started ahead in a thread pool (RunOptions.compile_workers > 1).
 _PROGRAMS: dict[tuple, tuple[Any, float]] = {}
 _STEPS: dict[tuple, tuple[Any, float]] = {}
+_PENDING: dict[tuple, Any] = {}
 
 
 def _program_key(settings: dict, n_seeds: int, device: Any, n_devices: int = 1) -> tuple:
     return (fingerprint({**settings, "seeds": None}), n_seeds, str(device), n_devices)
+
+
+class Program(NamedTuple):
+    """An episode program not yet compiled: its cache key, ``lower()`` (traces it) and
+    the arguments it is called with."""
+
+    key: tuple
+    lower: Callable[[], Any]
+    args: tuple
+
+
+def compiled_program(program: Program) -> tuple[Any, float, bool]:
+    """``(compiled, compile_s, reused)``: from this process's cache, a compile started
+    ahead (:func:`prepare`), or compiled now."""
+    reused = program.key in _PROGRAMS
+    if not reused:
+        pending = _PENDING.pop(program.key, None)
+        if pending is not None:
+            _PROGRAMS[program.key] = pending.result()
+        else:
+            t0 = time.perf_counter()
+            compiled = program.lower().compile()
+            _PROGRAMS[program.key] = (compiled, time.perf_counter() - t0)
+    compiled, compile_s = _PROGRAMS[program.key]
+    return compiled, compile_s, reused
+
+
+def prepare(programs: Sequence[Program], workers: int) -> Any:
+    """Traces ``programs`` one after another (tracing holds Python's lock) and compiles
+    them in a pool of ``workers`` threads (XLA's compile releases it), so that their
+    compiles overlap; returns the pool (shut it down when done). :func:`compiled_program`
+    then waits for each."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="into-bench-compile")
+
+    def compile_one(lowered, trace_s):
+        t0 = time.perf_counter()  # in the thread: not counting the wait for a worker
+        compiled = lowered.compile()
+        return compiled, trace_s + time.perf_counter() - t0
+
+    for program in programs:
+        if program.key in _PROGRAMS or program.key in _PENDING:
+            continue
+        t0 = time.perf_counter()
+        lowered = program.lower()
+        if lowered is not None:  # None: a group that cannot be traced (run pair by pair)
+            _PENDING[program.key] = pool.submit(compile_one, lowered, time.perf_counter() - t0)
+    return pool
 
 
 def time_mpc_step(step, controller, x0, key, calls: int) -> float:
@@ -126,6 +185,60 @@ def time_mpc_step(step, controller, x0, key, calls: int) -> float:
     return float(np.median(times))
 
 
+def own_step_time(
+    pair: Pair, seeds: Sequence[int], settings: dict, step_calls: int, device: Any, platform: str
+) -> tuple[float | None, float | None]:
+    """``(median_step_s, step_compile_s)`` of ``pair``'s own jitted MPC step, compiled
+    on its own (also where its episodes ran in a batch of variants): the honest
+    per-step planning time. ``(None, None)`` for ``step_calls == 0``."""
+    if step_calls <= 0:
+        return None, None
+    import jax
+
+    from into_jax import mpc
+    from into_jax.compiler import compiler_options
+
+    task, controller = build(pair)
+    x0s, keys = mpc.seed_inputs(task, list(seeds)[:1])
+    skey = _program_key(settings, 1, device)
+    if skey not in _STEPS:
+        step = mpc.make_mpc_step(task, controller, compiler_options=compiler_options(platform))
+        t0 = time.perf_counter()
+        jax.block_until_ready(step(controller.init(), x0s[0], keys[0]))
+        _STEPS[skey] = (step, time.perf_counter() - t0)
+    step, step_compile = _STEPS[skey]
+    return time_mpc_step(step, controller, x0s[0], keys[0], step_calls), step_compile
+
+
+def _devices_of(device: Any, devices: Sequence[Any] | None) -> list[Any]:
+    import jax
+
+    return list(devices) if devices else [device if device is not None else jax.devices()[0]]
+
+
+def pair_program(
+    pair: Pair, seeds: Sequence[int], settings: dict, device: Any = None, devices=None
+) -> Program:
+    """The episode program of ``pair``'s seeds (:func:`run_pair` runs it)."""
+    import jax
+
+    from into_jax import mpc
+    from into_jax.compiler import compiler_options
+    from into_jax.sharding import run_episodes_sharded
+
+    task, controller = build(pair)
+    devices = _devices_of(device, devices)
+    x0s, keys = mpc.seed_inputs(task, list(seeds))
+    fn = jax.jit(
+        lambda x0s, keys: run_episodes_sharded(
+            task, controller, x0s, keys, task.episode_steps, devices=devices
+        ),
+        compiler_options=compiler_options(devices[0].platform),
+    )
+    key = _program_key(settings, len(seeds), device, len(devices))
+    return Program(key=key, lower=lambda: fn.lower(x0s, keys), args=(x0s, keys))
+
+
 def run_pair(
     pair: Pair,
     seeds: Sequence[int],
@@ -142,46 +255,18 @@ def run_pair(
     import jax
     import numpy as np
 
-    from into_jax import mpc
     from into_jax.compiler import compiler_options
-    from into_jax.sharding import run_episodes_sharded
 
-    task, controller = build(pair)
-    num_steps = task.episode_steps
-    x0s, keys = mpc.seed_inputs(task, list(seeds))
-    devices = list(devices) if devices else [device if device is not None else jax.devices()[0]]
-    n_dev = len(devices)
-    pkey = _program_key(settings, len(seeds), device, n_dev)
-    reused = pkey in _PROGRAMS
-    if not reused:
-        fn = jax.jit(
-            lambda x0s, keys: run_episodes_sharded(
-                task, controller, x0s, keys, num_steps, devices=devices
-            ),
-            compiler_options=compiler_options(devices[0].platform),
-        )
-        t0 = time.perf_counter()
-        compiled = fn.lower(x0s, keys).compile()
-        _PROGRAMS[pkey] = (compiled, time.perf_counter() - t0)
-    compiled, compile_s = _PROGRAMS[pkey]
+    task, _ = build(pair)
+    devices = _devices_of(device, devices)
+    program = pair_program(pair, seeds, settings, device, devices)
+    compiled, compile_s, reused = compiled_program(program)
     t0 = time.perf_counter()
-    result = jax.block_until_ready(compiled(x0s, keys))
+    result = jax.block_until_ready(compiled(*program.args))
     batch_s = time.perf_counter() - t0
     result = jax.device_get(result)
-
-    median_step = step_compile = None
-    if step_calls > 0:
-        skey = _program_key(settings, 1, device)
-        if skey not in _STEPS:
-            step = mpc.make_mpc_step(
-                task, controller, compiler_options=compiler_options(devices[0].platform)
-            )
-            t0 = time.perf_counter()
-            jax.block_until_ready(step(controller.init(), x0s[0], keys[0]))
-            _STEPS[skey] = (step, time.perf_counter() - t0)
-        step, step_compile = _STEPS[skey]
-        median_step = time_mpc_step(step, controller, x0s[0], keys[0], step_calls)
-
+    platform = devices[0].platform
+    median_step, step_compile = own_step_time(pair, seeds, settings, step_calls, device, platform)
     return episode_records(
         pair,
         task,
@@ -192,10 +277,10 @@ def run_pair(
         batch_s=batch_s,
         compile_s=compile_s,
         reused=reused,
-        n_dev=n_dev,
+        n_dev=len(devices),
         median_step=median_step,
         step_compile=step_compile,
-        compiler_options=compiler_options(devices[0].platform),
+        compiler_options=compiler_options(platform),
     )
 
 
@@ -272,62 +357,59 @@ def episode_records(
 # --------------------------------------------------------------------------------------
 # Variants in one program
 # --------------------------------------------------------------------------------------
-# The hyperparameters each method's factory passes to into_jax.sampling.sampler_controller
-# as traced inputs (one compiled program serves every value). into-adaptive is not
-# here: its k_max is compared with k_min in Python.
-TRACEABLE: dict[str, frozenset[str]] = {
-    "into": frozenset(
-        ("lambda_", "beta", "k", "noise_sigma", "sample_around", "covariance", "candidates")
-        + ("ess_target",)
-    ),
-    "mppi": frozenset(("lambda_", "noise_sigma", "ess_target", "candidates")),
-    "naive": frozenset(("lambda_", "noise_sigma", "candidates")),
-}
-# String settings traced as a bool: True is the second choice.
-_BOOL_CHOICES = {"sample_around": ("previous", "ilqg"), "covariance": ("quu", "schur")}
+_FORMS: dict[str, dict | None] = {}
 
 
-def traced_form(key: str, value: Any) -> bool | float | None:
-    """The value a traceable setting takes as a traced input (``"ilqg"`` -> True,
-    ``"schur"`` -> True, a number -> float), or ``None`` where this value cannot be
-    traced (``None``, a vector ``noise_sigma``, ...) and stays static."""
-    if key in _BOOL_CHOICES:
-        choices = _BOOL_CHOICES[key]
-        return value == choices[1] if value in choices else None
-    if key == "candidates":
-        return value if isinstance(value, bool) else None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    return float(value) if math.isfinite(value) else None
+def pair_form(pair: Pair) -> dict | None:
+    """The :func:`into_jax.sampling.sampler_controller` keywords of ``pair``'s
+    controller, completed with the defaults (``None``: not a sampler configuration,
+    e.g. ``cem``, ``gradshoot``). Computed once per process and pair."""
+    from into_jax import methods, sampling
+
+    if pair.key not in _FORMS:
+        task, _ = build(pair)
+        params = methods.hyperparameters(pair.method, task, **pair.overrides)
+        form = methods.sampler_form(pair.method, methods.factory_arguments(pair.method, params))
+        _FORMS[pair.key] = None if form is None else sampling.complete_form(form)
+    return _FORMS[pair.key]
 
 
 def _static_key(pair: Pair, settings: dict) -> str | None:
-    """What pairs of one program must share (``None``: the pair runs alone)."""
-    traceable = TRACEABLE.get(pair.method)
-    if traceable is None:
+    """What pairs of one program must share (``None``: the pair runs alone): the task
+    and its config, and every setting of the sampler form that cannot be traced."""
+    from into_jax.sampling import traced_form
+
+    form = pair_form(pair)
+    if form is None:
         return None
-    eff = settings["effective_hyperparameters"]
-    static = {
-        k: "<traced>" if k in traceable and traced_form(k, v) is not None else v
-        for k, v in eff.items()
-    }
+    static = {}
+    for k, v in form.items():
+        if k == "num_samples":
+            static[k] = "<padded>"  # a batch pads its variants to the largest count
+        elif traced_form(k, v) is not None:
+            static[k] = "<traced>"
+        else:
+            static[k] = v._asdict() if hasattr(v, "_asdict") else v
     # Not the seeds: a run's pairs share them, and programs are not keyed by seed values.
-    keep = ("task", "method", "task_config", "episode_steps", "horizon", "dt")
-    return dumps({**{k: settings[k] for k in keep}, "hyperparameters": static}, sort_keys=True)
+    keep = ("task", "task_config", "episode_steps", "horizon", "dt")
+    return dumps({**{k: settings[k] for k in keep}, "form": static}, sort_keys=True)
 
 
-def varying_keys(pairs: Sequence[Pair], settings: dict[str, dict]) -> tuple[str, ...]:
-    """The effective hyperparameters whose values differ among ``pairs`` (sorted)."""
-    effs = [settings[p.key]["effective_hyperparameters"] for p in pairs]
-    return tuple(sorted(k for k in effs[0] if any(e.get(k) != effs[0][k] for e in effs[1:])))
+def varying_keys(pairs: Sequence[Pair], settings: dict[str, dict] | None = None) -> tuple:
+    """The sampler settings whose values differ among ``pairs`` (sorted): the traced
+    inputs of their shared program (``num_active`` where their sample counts differ)."""
+    from into_jax.sampling import batch_forms
+
+    return tuple(sorted(batch_forms([pair_form(p) for p in pairs])[1]))
 
 
 def group_pairs(pairs: Sequence[Pair], settings: dict[str, dict]) -> list[list[Pair]]:
     """``pairs`` in groups that can share one program, in order of first appearance.
 
-    Pairs of one method of :data:`TRACEABLE` whose settings differ only in traceable
-    hyperparameters (:func:`traced_form` not ``None``) form a group; every other pair
-    (and a group whose pairs do not differ at all) is a group of one.
+    Pairs whose controllers are configurations of the sampler (any of ``into``,
+    ``into[paper]``, ``mppi``, ``naive``, ``ps``, ``ilqg``, ``into-adaptive``) and
+    agree on everything that cannot be traced (:func:`_static_key`) form a group;
+    every other pair (and a group whose pairs do not differ at all) is a group of one.
     """
     buckets: dict[str, list[Pair]] = {}
     for pair in pairs:
@@ -347,6 +429,54 @@ class BatchUnsupported(Exception):
     needs a concrete value); :func:`execute` then runs its pairs one by one."""
 
 
+def group_program(
+    pairs: Sequence[Pair],
+    seeds: Sequence[int],
+    settings: dict[str, dict],
+    device=None,
+    devices=None,
+) -> tuple[Program, tuple[str, ...], dict]:
+    """The one episode program of a group's variants x seeds, the traced settings and
+    their columns (one value per variant)."""
+    import jax
+    import jax.numpy as jnp
+
+    from into_jax import mpc, sampling
+    from into_jax.compiler import compiler_options
+    from into_jax.sharding import run_episodes_sharded
+
+    task, _ = build(pairs[0])
+    static, columns = sampling.batch_forms([pair_form(p) for p in pairs])
+    cols = {k: jnp.asarray(v) for k, v in columns.items()}
+    traced = tuple(sorted(cols))
+    devices = _devices_of(device, devices)
+    x0s, keys = mpc.seed_inputs(task, list(seeds))
+
+    def program(cols, x0s, keys):
+        return jax.vmap(
+            lambda row: run_episodes_sharded(
+                task,
+                sampling.sampler_controller(task, **static, **row),
+                x0s,
+                keys,
+                task.episode_steps,
+                devices=devices,
+            )
+        )(cols)
+
+    fn = jax.jit(program, compiler_options=compiler_options(devices[0].platform))
+    fp = fingerprint({"static": _static_key(pairs[0], settings[pairs[0].key]), "traced": traced})
+    key = ("variants", fp, len(pairs), len(seeds), str(device), len(devices))
+
+    def lower():
+        try:
+            return fn.lower(cols, x0s, keys)
+        except (ValueError, TypeError) as err:  # a check that traced values cannot pass
+            raise BatchUnsupported(f"{pairs[0].key} and its variants: {err}") from err
+
+    return Program(key=key, lower=lower, args=(cols, x0s, keys)), traced, cols
+
+
 def run_group(
     pairs: Sequence[Pair],
     seeds: Sequence[int],
@@ -356,92 +486,40 @@ def run_group(
     devices: Sequence[Any] | None = None,
     on_records: Callable[[Pair, list[dict]], None] | None = None,
 ) -> list[dict]:
-    """Runs the variants ``pairs`` (a group of :func:`group_pairs`) x ``seeds`` as one
-    compiled program: ``vmap`` over the variants of the seeds' episodes (split over
-    ``devices`` as :func:`run_pair` does), the differing hyperparameters traced.
+    """Runs the variants ``pairs`` (a group of :func:`group_pairs`, of one method or
+    several) x ``seeds`` as one compiled program: ``vmap`` over the variants of the
+    seeds' episodes (split over ``devices`` as :func:`run_pair` does), one
+    :func:`into_jax.sampling.sampler_controller` with the differing settings traced
+    (:func:`into_jax.sampling.batch_forms`).
 
     Each pair's records are those :func:`run_pair` writes, plus ``batched_variants``
     and ``traced_hyperparameters``; ``compile_time_s``, ``batch_time_s`` and
     ``planning_time_s`` are the group's (the loop runs until the slowest episode of
-    all variants). Step timing (``step_calls > 0``) compiles one MPC step with the
-    same traced inputs and times it per variant. ``on_records(pair, records)`` is
-    called as each pair's records are ready; returns all records.
+    all variants). Step timing (``step_calls > 0``) compiles and times each pair's own
+    MPC step (:func:`own_step_time`), so the per-step time is the method's, not the
+    batch's. ``on_records(pair, records)`` is called as each pair's records are
+    ready; returns all records.
     """
     import jax
-    import jax.numpy as jnp
     import numpy as np
 
-    from into_jax import methods, mpc
     from into_jax.compiler import compiler_options
-    from into_jax.sharding import run_episodes_sharded
 
-    first = pairs[0]
-    task, _ = build(first)
-    traced = varying_keys(pairs, settings)
-    effs = [settings[p.key]["effective_hyperparameters"] for p in pairs]
-    cols = {k: jnp.asarray([traced_form(k, e[k]) for e in effs]) for k in traced}
-    base = methods.hyperparameters(first.method, task, **first.overrides)
-    factory = methods.METHODS[first.method]
-
-    def controller_of(hp):  # flat iLQG keys become the factory's ilqg=ILQGParams(...)
-        return factory(task, **methods.factory_arguments(first.method, {**base, **hp}))
-
-    num_steps = task.episode_steps
-    x0s, keys = mpc.seed_inputs(task, list(seeds))
-    devices = list(devices) if devices else [device if device is not None else jax.devices()[0]]
-    n_dev = len(devices)
-    static = fingerprint({"static": _static_key(first, settings[first.key]), "traced": traced})
-    pkey = ("variants", static, len(pairs), len(seeds), str(device), n_dev)
-    reused = pkey in _PROGRAMS
-    options = compiler_options(devices[0].platform)
-    if not reused:
-
-        def program(cols, x0s, keys):
-            return jax.vmap(
-                lambda hp: run_episodes_sharded(
-                    task, controller_of(hp), x0s, keys, num_steps, devices=devices
-                )
-            )(cols)
-
-        t0 = time.perf_counter()
-        try:
-            lowered = jax.jit(program, compiler_options=options).lower(cols, x0s, keys)
-        except (ValueError, TypeError) as err:  # a check that traced values cannot pass
-            raise BatchUnsupported(f"{first.key} and its variants: {err}") from err
-        compiled = lowered.compile()
-        _PROGRAMS[pkey] = (compiled, time.perf_counter() - t0)
-    compiled, compile_s = _PROGRAMS[pkey]
+    task, _ = build(pairs[0])
+    devices = _devices_of(device, devices)
+    program, traced, _ = group_program(pairs, seeds, settings, device, devices)
+    compiled, compile_s, reused = compiled_program(program)
     t0 = time.perf_counter()
-    result = jax.block_until_ready(compiled(cols, x0s, keys))
+    result = jax.block_until_ready(compiled(*program.args))
     batch_s = time.perf_counter() - t0
     result = jax.device_get(result)
     max_steps = max(int(np.asarray(result.steps).max()), 1)
-
-    def row(v):
-        return {k: a[v] for k, a in cols.items()}
-
-    step_compile = None
-    if step_calls > 0:
-        skey = ("variants", static, 1, str(device))
-        if skey not in _STEPS:
-
-            def mpc_step(hp, state, x, key):
-                u, state, info = controller_of(hp).step(state, x, key)
-                return u, state, info, task.step(x, u)
-
-            step = jax.jit(mpc_step, compiler_options=options)
-            t0 = time.perf_counter()
-            jax.block_until_ready(step(row(0), build(first)[1].init(), x0s[0], keys[0]))
-            _STEPS[skey] = (step, time.perf_counter() - t0)
-        step, step_compile = _STEPS[skey]
-
+    platform = devices[0].platform
     records = []
     for v, pair in enumerate(pairs):
-        median_step = None
-        if step_calls > 0:
-            controller = build(pair)[1]
-            one = functools.partial(step, row(v))
-            median_step = time_mpc_step(one, controller, x0s[0], keys[0], step_calls)
+        median_step, step_compile = own_step_time(
+            pair, seeds, settings[pair.key], step_calls, device, platform
+        )
         recs = episode_records(
             pair,
             task,
@@ -452,12 +530,12 @@ def run_group(
             batch_s=batch_s,
             compile_s=compile_s,
             reused=reused,
-            n_dev=n_dev,
+            n_dev=len(devices),
             median_step=median_step,
             step_compile=step_compile,
             traced=traced,
             batched_variants=len(pairs),
-            compiler_options=options,
+            compiler_options=compiler_options(platform),
         )
         if on_records is not None:
             on_records(pair, recs)
@@ -595,6 +673,30 @@ def execute(parser, opts: RunOptions, pairs: Sequence[Pair], argv: Sequence[str]
         return _execute(parser, opts, pairs, argv, dog)
 
 
+def _programs_of(groups, opts: RunOptions, settings, devices) -> list[Program]:
+    """The episode programs of ``groups`` (a group that cannot be traced is left out:
+    it falls back to its pairs when it runs)."""
+    programs = []
+    for group in groups:
+        if len(group) == 1:
+            p = group[0]
+            programs.append(pair_program(p, opts.seeds, settings[p.key], opts.device, devices))
+            continue
+        program = group_program(group, opts.seeds, settings, opts.device, devices)[0]
+        programs.append(program._replace(lower=_or_none(program.lower)))
+    return programs
+
+
+def _or_none(lower):
+    def wrapped():
+        try:
+            return lower()
+        except BatchUnsupported:
+            return None
+
+    return wrapped
+
+
 def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]:
     import jax
     from tqdm import tqdm
@@ -616,7 +718,15 @@ def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]
     )
 
     todo = [p for p in pairs if p.key not in done]
-    groups = group_pairs(todo, settings) if opts.batch_variants else [[p] for p in todo]
+    batch = opts.batch_variants
+    if batch is None:
+        batch = getattr(opts.device, "platform", "cpu") != "cpu"
+    groups = group_pairs(todo, settings) if batch else [[p] for p in todo]
+    pool = None
+    if opts.compile_workers > 1 and groups:
+        dog.beat(f"tracing {len(groups)} programs to compile them in threads")
+        with jax.default_device(opts.device):
+            pool = prepare(_programs_of(groups, opts, settings, devices), opts.compile_workers)
     bar = tqdm(
         total=len(pairs),
         initial=len(pairs) - len(todo),
@@ -663,6 +773,8 @@ def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]
                 for pair in group:
                     alone(pair)
     bar.close()
+    if pool is not None:
+        pool.shutdown(wait=True)
     dog.beat("writing results.jsonl")
     n = store.rebuild_results(out)
     print(f"wrote {n} episodes to {out / 'results.jsonl'} (manifest: {out / 'manifest.json'})")

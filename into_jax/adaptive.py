@@ -52,16 +52,14 @@ from typing import Any
 # names below stay importable from here, where they used to live.
 from into_jax.checks import check_beta_max_factor as check_beta_max_factor
 from into_jax.checks import check_unit as check_unit
-from into_jax.controller import Controller
 from into_jax.ilqg import ILQGParams
 from into_jax.mixing import MixingInfo as MixingInfo
 from into_jax.mixing import agreement_mixing as agreement_mixing
-from into_jax.sampling import sampler_controller
-from into_jax.task import Task
+from into_jax.sampling import sampler_method
 
 
+@sampler_method
 def into_adaptive(
-    task: Task,
     *,
     num_samples: int,
     beta: float,
@@ -74,11 +72,11 @@ def into_adaptive(
     sample_around: str = "previous",
     covariance: str = "quu",
     ilqg: ILQGParams | None = None,
-) -> Controller:
+) -> dict:
     """InTO with an ESS-targeted ``lambda`` and the agreement rule for ``k``, ``beta``.
 
     Args:
-      task: the task.
+      task: the task (the first argument: ``into_adaptive(task, **hyperparameters)``).
       num_samples: samples per step ``K >= 1``.
       beta: ``beta_0``, the scale of the iLQG covariance when iLQG agrees ``> 0``.
       ess_target: ESS of the weights as a fraction of ``K``, in ``(0, 1]``.
@@ -89,8 +87,7 @@ def into_adaptive(
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
-    return sampler_controller(
-        task,
+    return dict(
         num_samples=num_samples,
         lambda_=None,
         ess_target=ess_target,

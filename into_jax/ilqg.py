@@ -552,3 +552,23 @@ def ilqg(task: Task, *, reuse_nominal: bool = True, **hyperparameters) -> Contro
         return result.U[0], next_state, ILQGInfo.of(result)
 
     return Controller(make_init(task, predict=reuse_nominal), step)
+
+
+def ilqg_sampler_form(*, reuse_nominal: bool = True, **hyperparameters) -> dict:
+    """The iLQG controller as keywords of :func:`into_jax.sampling.sampler_controller`
+    (``plan_from_ilqg=True``: the plan is ``u_iLQG``, the one sample is not used), so
+    that it can join a batch of sampling methods as one more variant. The same
+    plans as :func:`ilqg` (to rounding).
+    """
+    return dict(
+        num_samples=1,
+        lambda_=1.0,
+        use_ilqg=True,
+        k=0.0,
+        plan_from_ilqg=True,
+        ilqg=make_params(**hyperparameters),
+        reuse_nominal=reuse_nominal,
+    )
+
+
+ilqg.sampler_form = ilqg_sampler_form

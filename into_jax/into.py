@@ -23,29 +23,19 @@ and ``mixing="agreement"`` adapts ``k`` and ``beta`` from how iLQG's plan compar
 with the samples (:mod:`into_jax.adaptive`). Both default off (fixed ``lambda``, ``k``).
 
 :func:`into` is a configuration of :func:`into_jax.sampling.sampler_controller`, the
-machinery it shares with MPPI, naive and into-adaptive (which import it from there,
-not from here). ``sampler_controller``, ``SamplerInfo``, ``StepSamples`` and
-``ilqg_precision`` used to be defined here and stay importable from here.
+machinery it shares with MPPI, naive, PS and into-adaptive.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from into_jax.controller import Controller
 from into_jax.ilqg import ILQGParams
-
-# The machinery lives in into_jax.sampling; these names stay importable from here,
-# where they used to be defined (``from into_jax.into import sampler_controller``).
-from into_jax.sampling import SamplerInfo as SamplerInfo
-from into_jax.sampling import StepSamples as StepSamples
-from into_jax.sampling import ilqg_precision as ilqg_precision
-from into_jax.sampling import sampler_controller as sampler_controller
-from into_jax.task import Task
+from into_jax.sampling import sampler_method
 
 
+@sampler_method
 def into(
-    task: Task,
     *,
     num_samples: int,
     lambda_: float | None = None,
@@ -57,11 +47,11 @@ def into(
     candidates: bool = False,
     ess_target: float | None = None,
     ilqg: ILQGParams | None = None,
-) -> Controller:
+) -> dict:
     """InTO: iLQG, then the KL-control step towards ``N(u_iLQG, beta Quu^-1)``.
 
     Args:
-      task: the task.
+      task: the task (the first argument: ``into(task, **hyperparameters)``).
       num_samples: samples per step ``K >= 1``.
       lambda_: temperature ``> 0`` (unused with ``ess_target``).
       beta: scale of the iLQG covariance ``> 0``.
@@ -77,8 +67,7 @@ def into(
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
-    return sampler_controller(
-        task,
+    return dict(
         num_samples=num_samples,
         lambda_=lambda_,
         noise_sigma=noise_sigma,

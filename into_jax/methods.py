@@ -257,6 +257,26 @@ def make_controller(
     return METHODS[method](task, **factory_arguments(method, params))
 
 
+def sampler_form(method: str, arguments: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The keywords of :func:`into_jax.sampling.sampler_controller` that ``method``'s
+    controller is, for the factory's ``arguments`` (:func:`factory_arguments`), or
+    ``None`` where the method is not a configuration of the sampler (``cem``,
+    ``gradshoot``). Methods with a form can share one program of traced variants.
+
+    Examples:
+      >>> from into_jax.methods import factory_arguments, sampler_form
+      >>> form = sampler_form("ps", factory_arguments("ps", {"num_samples": 8}))
+      >>> form["greedy"], form["candidates"], form["use_ilqg"]
+      (True, True, False)
+      >>> sampler_form("cem", {}) is None
+      True
+    """
+    form = getattr(METHODS[method], "sampler_form", None) if method in METHODS else None
+    if method not in METHODS:
+        _check_method(method)
+    return None if form is None else form(**arguments)
+
+
 _ILQG = "ilqg"  # the factories' parameter for iLQG's settings, ILQGParams
 
 

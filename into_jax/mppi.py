@@ -9,24 +9,22 @@ from __future__ import annotations
 
 from typing import Any
 
-from into_jax.controller import Controller
-from into_jax.sampling import sampler_controller
-from into_jax.task import Task
+from into_jax.sampling import sampler_method
 
 
+@sampler_method
 def mppi(
-    task: Task,
     *,
     num_samples: int,
     lambda_: float | None = None,
     noise_sigma: Any = 0.25,
     ess_target: float | None = None,
     candidates: bool = False,
-) -> Controller:
-    """The MPPI controller.
+) -> dict:
+    """The MPPI controller: ``mppi(task, **hyperparameters)``.
 
     Args:
-      task: the task (its inference cost is the sample cost).
+      task: the task (its inference cost is the sample cost); the first argument.
       num_samples: samples per step ``K >= 1``.
       lambda_: temperature ``> 0`` (unused with ``ess_target``).
       noise_sigma: sampling covariance (scalar, ``[nu]`` or ``[nu, nu]``).
@@ -35,8 +33,7 @@ def mppi(
       candidates: beyond the paper: the first sample is the shifted previous plan
         itself (zero noise); see :func:`into_jax.sampling.sampler_controller`.
     """
-    return sampler_controller(
-        task,
+    return dict(
         num_samples=num_samples,
         lambda_=lambda_,
         noise_sigma=noise_sigma,

@@ -9,25 +9,23 @@ from __future__ import annotations
 
 from typing import Any
 
-from into_jax.controller import Controller
 from into_jax.ilqg import ILQGParams
-from into_jax.sampling import sampler_controller
-from into_jax.task import Task
+from into_jax.sampling import sampler_method
 
 
+@sampler_method
 def naive(
-    task: Task,
     *,
     num_samples: int,
     lambda_: float,
     noise_sigma: Any = 0.25,
     candidates: bool = False,
     ilqg: ILQGParams | None = None,
-) -> Controller:
-    """The naive combination controller.
+) -> dict:
+    """The naive combination controller: ``naive(task, **hyperparameters)``.
 
     Args:
-      task: the task.
+      task: the task (the first argument).
       num_samples: MPPI samples per step ``K >= 1``.
       lambda_: MPPI temperature ``> 0``.
       noise_sigma: sampling covariance.
@@ -36,8 +34,7 @@ def naive(
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
-    return sampler_controller(
-        task,
+    return dict(
         num_samples=num_samples,
         lambda_=lambda_,
         noise_sigma=noise_sigma,

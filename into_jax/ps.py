@@ -12,76 +12,50 @@ non-finite cost never win (they count in ``info.num_excluded``); if none is fini
 the previous plan is kept and ``info.fallback`` is set: NaN never reaches a control.
 
 Unlike MPPI and InTO there is no temperature: predictive sampling is MPPI's
-``lambda -> 0`` limit (with the nominal plan among the samples).
+``lambda -> 0`` limit (with the nominal plan among the samples). With
+``use_ilqg=True`` iLQG runs first from ``U`` and ``u_iLQG`` is a second candidate
+(``V_1``): iLQG plus a best-of-K pick, the control that tells what InTO's weights
+add to iLQG's candidate at the same ``K``.
+
+:func:`ps` is a configuration of :func:`into_jax.sampling.sampler_controller`
+(``greedy=True`` with the zero-noise candidates); its ``info`` is a
+:class:`~into_jax.sampling.SamplerInfo` (``weights`` one-hot, ``ess`` 1).
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
-import jax
-import jax.numpy as jnp
-
-from into_jax import sampler
-from into_jax.checks import check_int
-from into_jax.controller import Controller, PlanState, make_init, shift_plan
-from into_jax.rollout import rollout_batch
-from into_jax.task import Task
+from into_jax.ilqg import ILQGParams
+from into_jax.sampling import sampler_method
 
 
-class PSInfo(NamedTuple):
-    """Per-step diagnostics of predictive sampling.
-
-    Attributes:
-      sample_costs: inference costs ``[K]`` (index 0: the nominal plan).
-      best_index: the winning sample ``[]``. best_cost: its cost ``[]``.
-      num_excluded: samples with a non-finite cost ``[]``.
-      fallback: no finite sample; the previous plan was kept ``[]``.
-    """
-
-    sample_costs: jax.Array
-    best_index: jax.Array
-    best_cost: jax.Array
-    num_excluded: jax.Array
-    fallback: jax.Array
-
-    @property
-    def guard(self) -> jax.Array:
-        """A NaN guard fired (``fallback``)."""
-        return jnp.asarray(self.fallback, bool)
-
-
-def ps(task: Task, *, num_samples: int, noise_sigma: Any = 0.25) -> Controller:
-    """The predictive-sampling controller.
+@sampler_method
+def ps(
+    *,
+    num_samples: int,
+    noise_sigma: Any = 0.25,
+    use_ilqg: bool = False,
+    ilqg: ILQGParams | None = None,
+) -> dict:
+    """The predictive-sampling controller: ``ps(task, **hyperparameters)``.
 
     Args:
-      task: the task.
-      num_samples: candidates per step ``K >= 1``, the nominal plan included
-        (``K = 1``: the plan is never changed).
+      task: the task (the first argument).
+      num_samples: candidates per step ``K``, the zero-noise ones included (``K = 1``
+        without iLQG: the plan is never changed; ``K >= 2`` with iLQG).
       noise_sigma: sampling covariance ``Sigma`` (scalar, ``[nu]`` or ``[nu, nu]``).
+      use_ilqg: run iLQG first and make ``u_iLQG`` a candidate (iLQG + best-of-K).
+      ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults; used with
+        ``use_ilqg``).
     """
-    num_samples = check_int("num_samples", num_samples)
-    noise = sampler.make_noise(noise_sigma, task.nu)
-
-    def step(state: PlanState, x: jax.Array, key: jax.Array):
-        task.check_state(x)
-        task.check_plan(state.U, "state.U")
-        U = state.U.astype(x.dtype)
-        V = sampler.sample_controls(key, U, noise, num_samples, task)
-        V = V.at[0].set(U)
-        S = rollout_batch(task, x, V).inference_cost
-        finite = jnp.isfinite(S)
-        S_ok = jnp.where(finite, S, jnp.inf)
-        j = jnp.argmin(S_ok)
-        fallback = ~jnp.any(finite) | ~jnp.all(jnp.isfinite(V[j]))
-        U_new = jnp.where(fallback, U, V[j])
-        info = PSInfo(
-            sample_costs=S,
-            best_index=j,
-            best_cost=S_ok[j],
-            num_excluded=jnp.sum(~finite).astype(jnp.int32),
-            fallback=fallback,
-        )
-        return U_new[0], PlanState(U=shift_plan(U_new)), info
-
-    return Controller(make_init(task), step)
+    return dict(
+        num_samples=num_samples,
+        lambda_=1.0,  # unused: the greedy pick has no temperature
+        noise_sigma=noise_sigma,
+        use_ilqg=use_ilqg,
+        k=0.0,
+        candidates=True,
+        greedy=True,
+        ilqg=ilqg,
+    )

@@ -22,11 +22,15 @@ rule and an ESS target). :class:`SamplerInfo` is the per-step info of all of the
 
 from __future__ import annotations
 
+import functools
+import inspect
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from into_jax import ilqg as ilqg_lib
 from into_jax import sampler, small_linalg
@@ -187,6 +191,323 @@ def ilqg_config(
     return ilqg_lib.make_params(**{**(ilqg._asdict() if ilqg else {}), **(flat or {})})
 
 
+def _flag(name: str, value: Any) -> tuple[bool, Any]:
+    """A switch that may be traced: ``(maybe, on)``.
+
+    ``maybe``: the switch can be on (static: its value; traced: ``True``), which
+    decides what the program computes; ``on``: its value, a Python bool or a traced
+    ``[]`` bool, which decides what is used.
+    """
+    if is_traced(value):
+        return True, jnp.asarray(value, bool)
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected a bool, got {value!r}")
+    return bool(value), bool(value)
+
+
+def _select(on: Any, a: Any, b: Any) -> Any:
+    """``a`` where ``on`` else ``b``, leaf by leaf; a static ``on`` picks without a ``where``."""
+    if on is True:
+        return a
+    if on is False:
+        return b
+    return jax.tree.map(lambda x, y: jnp.where(on, x, y), a, b)
+
+
+def _not(a: Any) -> Any:
+    """``not a`` for a switch that may be traced."""
+    return (not a) if isinstance(a, bool) else jnp.logical_not(a)
+
+
+def _and(a: Any, b: Any) -> Any:
+    """``a and b`` for switches that may be traced (static where both are)."""
+    if a is False or b is False:
+        return False
+    if a is True:
+        return b
+    if b is True:
+        return a
+    return jnp.logical_and(a, b)
+
+
+class _Config(NamedTuple):
+    """The checked, resolved settings of :func:`sampler_controller`.
+
+    The ``*_maybe`` fields are static (what the program computes); the ``*_on`` fields
+    are Python bools or traced ``[]`` bools (what it uses). ``num_active`` is ``None``
+    (all ``num_samples`` samples count) or an int or traced ``[]`` int.
+    """
+
+    num_samples: int
+    num_active: Any
+    lambda_: Any
+    k: Any
+    beta: Any
+    noise: sampler.Noise
+    params: Any
+    covariance: Any
+    ess_target: Any
+    ilqg_maybe: bool
+    ilqg_on: Any
+    around_maybe: bool
+    around_on: Any
+    candidates_maybe: bool
+    candidates_on: Any
+    greedy_on: Any
+    ilqg_plan_on: Any
+    k_on: bool
+    merged: bool
+    static_candidates: bool
+    merge_rollouts: bool
+    predicting: bool
+    adaptive_mixing: bool
+    mixing: dict
+
+
+def _configure(task: Task, kw: dict) -> _Config:
+    """Checks :func:`sampler_controller`'s settings and resolves the switches."""
+    num_samples = check_int("num_samples", kw["num_samples"])
+    num_active = kw["num_active"]
+    if num_active is not None and not is_traced(num_active):
+        num_active = check_int("num_active", num_active)
+        if num_active > num_samples:
+            raise ValueError(
+                f"num_active: must be <= num_samples = {num_samples}, got {num_active}"
+            )
+    ess_target, lambda_ = kw["ess_target"], kw["lambda_"]
+    if ess_target is None:
+        lambda_ = check_positive("lambda_", lambda_)
+    else:
+        ess_target = check_ess_target(ess_target)
+    beta = check_positive("beta", kw["beta"])
+    k = check_unit("k", kw["k"])
+    ilqg_maybe, ilqg_on = _flag("use_ilqg", kw["use_ilqg"])
+    sample_around = kw["sample_around"]
+    if is_traced(sample_around):  # a traced bool: True is "ilqg"
+        around_maybe, around_on = True, jnp.asarray(sample_around, bool)
+    else:
+        check_choice("sample_around", sample_around, ("previous", "ilqg"))
+        around_maybe = around_on = sample_around == "ilqg"
+    covariance = kw["covariance"]
+    if not is_traced(covariance):  # a traced bool: True is "schur"
+        check_choice("covariance", covariance, ("quu", "schur"))
+    mixing = kw["mixing"]
+    check_choice("mixing", mixing, ("fixed", "agreement"))
+    candidates_maybe, candidates_on = _flag("candidates", kw["candidates"])
+    greedy_maybe, greedy_on = _flag("greedy", kw["greedy"])
+    ilqg_plan_maybe, ilqg_plan_on = _flag("plan_from_ilqg", kw["plan_from_ilqg"])
+    mix = {}
+    if mixing == "agreement":
+        mix["k_min"] = check_unit("k_min", kw["k_min"])
+        if not is_traced(k) and mix["k_min"] > k:
+            raise ValueError(f"k_min: must be <= k (k_max) = {k}, got {mix['k_min']}")
+        mix["beta_max_factor"] = check_beta_max_factor(kw["beta_max_factor"])
+        if not isinstance(kw["adapt_beta"], bool):
+            raise TypeError(f"adapt_beta: expected a bool, got {kw['adapt_beta']!r}")
+        mix["adapt_beta"] = kw["adapt_beta"]
+    # A traced k may be anything in [0, 1]: keep the iLQG term in the program.
+    k_on = is_traced(k) or k > 0
+    needs_ilqg = [
+        name
+        for name, used in (
+            ("k > 0", k_on),
+            ("sample_around='ilqg'", around_maybe),
+            ("mixing='agreement'", mixing == "agreement"),
+            ("plan_from_ilqg", ilqg_plan_maybe),
+        )
+        if used
+    ]
+    if needs_ilqg and not ilqg_maybe:
+        raise ValueError(f"use_ilqg: {', '.join(needs_ilqg)} needs iLQG (use_ilqg=True)")
+    num_candidates = (1 + int(ilqg_maybe)) if candidates_maybe else 0
+    # Predictive sampling may keep only its candidates; a weighted mean needs a sample.
+    fewest = num_candidates + (0 if greedy_on is True else 1)
+    for name, count in (("num_samples", num_samples), ("num_active", num_active)):
+        if isinstance(count, int) and count < max(fewest, 1):
+            raise ValueError(
+                f"{name}: with candidates=True it counts the {num_candidates} zero-noise "
+                f"candidates and must be >= {max(fewest, 1)}, got {count}"
+            )
+    for name in ("merge_rollouts", "reuse_nominal"):
+        if not isinstance(kw[name], bool):
+            raise TypeError(f"{name}: expected a bool, got {kw[name]!r}")
+    return _Config(
+        num_samples=num_samples,
+        num_active=num_active,
+        lambda_=lambda_,
+        k=k,
+        beta=beta,
+        noise=sampler.make_noise(kw["noise_sigma"], task.nu),
+        params=ilqg_config(kw["ilqg"], kw["ilqg_kwargs"]),
+        covariance=covariance,
+        ess_target=ess_target,
+        ilqg_maybe=ilqg_maybe,
+        ilqg_on=ilqg_on,
+        around_maybe=around_maybe,
+        around_on=around_on,
+        candidates_maybe=candidates_maybe,
+        candidates_on=candidates_on,
+        greedy_on=greedy_on,
+        ilqg_plan_on=ilqg_plan_on,
+        k_on=k_on,
+        # Samples around the previous plan do not depend on iLQG: they join its line
+        # search in one batched rollout (one sequential pass over the horizon, not two).
+        merged=kw["merge_rollouts"] and ilqg_maybe and not around_maybe,
+        # Static candidates with a static iLQG take their trajectories from iLQG itself
+        # (no rollout); otherwise every slot is rolled out and the candidates' rows are
+        # replaced where they are used.
+        static_candidates=candidates_on is True and ilqg_on is True,
+        merge_rollouts=kw["merge_rollouts"],
+        predicting=kw["reuse_nominal"] and ilqg_maybe,
+        adaptive_mixing=mixing == "agreement" and k_on,
+        mixing=mix,
+    )
+
+
+class _ILQGStage(NamedTuple):
+    """iLQG's part of one step (zeros and ``None`` where iLQG does not run)."""
+
+    result: ilqg_lib.ILQGResult | None
+    hessian_c: jax.Array
+    valid_c: Any
+    info: ilqg_lib.ILQGInfo | None
+
+
+def _ilqg_stage(task, cfg: _Config, state, x, U_prev, extra) -> _ILQGStage:
+    """Runs iLQG from ``U_prev`` (with the noisy samples ``extra`` in its line search
+    where merged) and builds the precision ``Sigma_c^-1`` at ``beta = 1``."""
+    dtype = x.dtype
+    if not cfg.ilqg_maybe:
+        zeros = jnp.zeros((task.horizon, task.nu, task.nu), dtype)
+        return _ILQGStage(None, zeros, jnp.zeros((), bool), None)
+    nominal = {}
+    if state.prediction is not None:
+        traj, reused = ilqg_lib.nominal_trajectory(task, x, U_prev, state.prediction)
+        nominal = dict(nominal=traj, nominal_reused=reused)
+    result = ilqg_lib.solve(task, x, U_prev, cfg.params, extra=extra, **nominal)
+    hessian_c, valid_c = ilqg_precision(result, 1.0, cfg.covariance)
+    info = ilqg_lib.ILQGInfo.of(result)
+    if cfg.ilqg_on is not True:  # a variant without iLQG reports none of its guards
+        off = _not(cfg.ilqg_on)
+        info = info._replace(
+            nonfinite=info.nonfinite & cfg.ilqg_on,
+            nominal_reused=jnp.asarray(info.nominal_reused, bool) & cfg.ilqg_on,
+            converged=info.converged | off,
+        )
+    return _ILQGStage(result, hessian_c, valid_c, info)
+
+
+def _insert_candidates(task, cfg: _Config, V, U_prev, U_ilqg):
+    """The zero-noise candidates in slots 0 (the previous plan) and 1 (``u_iLQG``)."""
+    if not cfg.candidates_maybe:
+        return V
+    V = V.at[0].set(_select(cfg.candidates_on, task.clip_controls(U_prev), V[0]))
+    if cfg.ilqg_maybe and U_ilqg is not None:
+        use = _and(cfg.candidates_on, cfg.ilqg_on)
+        V = V.at[1].set(_select(use, U_ilqg, V[1]))
+    return V
+
+
+def _candidate_trajectories(cfg: _Config, trajs, result):
+    """The candidates' rows of the rolled-out ``trajs`` replaced by iLQG's own
+    trajectories (the nominal, ``u_iLQG``) where iLQG ran and the samples joined its
+    line search, as a variant's own program takes them."""
+    use = _and(_and(cfg.candidates_on, cfg.ilqg_on), _not(cfg.around_on))
+    if use is False:
+        return trajs
+    for i, t in enumerate((result.nominal, result.trajectory)):
+        trajs = jax.tree.map(lambda a, b, i=i: a.at[i].set(_select(use, b, a[i])), trajs, t)
+    return trajs
+
+
+def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merged):
+    """The samples ``V [K, T, nu]``, their sampling mean and their trajectories."""
+    result = stage.result
+    U_ilqg = None if result is None else result.U
+    if cfg.merged:  # rolled out in iLQG's line-search batch
+        V = _insert_candidates(task, cfg, V_merged, U_prev, U_ilqg)
+        if cfg.static_candidates:  # iLQG's own trajectories of U_prev and u_iLQG
+            cands = jax.tree.map(lambda a, b: jnp.stack([a, b]), result.nominal, result.trajectory)
+            trajs = jax.tree.map(lambda c, r: jnp.concatenate([c, r]), cands, result.extra)
+        else:
+            trajs = _candidate_trajectories(cfg, result.extra, result)
+        return V, U_prev, trajs
+    if result is None:
+        U_m = U_prev
+    else:
+        U_m = _select(_and(cfg.around_on, cfg.ilqg_on), U_ilqg, U_prev)
+    V = sampler.sample_controls(key, U_m, cfg.noise, cfg.num_samples, task)
+    V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
+    trajs = rollout_batch(task, x, V)
+    if cfg.around_on is not True and cfg.around_maybe and cfg.merge_rollouts:
+        # A traced sample_around: a variant around the previous plan takes its
+        # candidates' trajectories from iLQG, as its own (merged) program does.
+        trajs = _candidate_trajectories(cfg, trajs, result)
+    return V, U_m, trajs
+
+
+def _greedy(out: sampler.SampleStep, V: jax.Array) -> sampler.SampleStep:
+    """Predictive sampling's pick: all weight on the finite sample of least cost."""
+    S = out.costs
+    finite = jnp.isfinite(S) & jnp.isfinite(out.log_weights)
+    j = jnp.argmin(jnp.where(finite, S, jnp.inf))
+    w = jax.nn.one_hot(j, S.shape[0], dtype=out.weights.dtype)
+    valid = jnp.any(finite) & jnp.all(jnp.isfinite(V[j]))
+    d = out.diagnostics._replace(greedy=jnp.ones((), bool), max_weight=jnp.ones_like(out.ess))
+    return out._replace(U=V[j], weights=w, ess=jnp.ones_like(out.ess), valid=valid, diagnostics=d)
+
+
+def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs):
+    """The importance weights of the samples and their mean (:func:`sampler.weigh`)."""
+    dtype = V.dtype
+    one = jnp.ones((), dtype)
+    S = trajs.inference_cost
+    K = cfg.num_samples
+    if cfg.num_active is not None:  # padding rows of a batch of variants weigh nothing
+        S = jnp.where(jnp.arange(K) < cfg.num_active, S, jnp.inf)
+    result = stage.result
+    k_eff = _select(_and(stage.valid_c, cfg.ilqg_on), cfg.k, 0.0) if cfg.k_on else 0.0
+    u_c = result.U if cfg.k_on else None
+    beta_factor = one
+    if cfg.adaptive_mixing:
+        mix = agreement_mixing(S, result.trajectory.inference_cost, k_max=cfg.k, **cfg.mixing)
+        k_eff = jnp.where(stage.valid_c, mix.k, 0.0)
+        beta_factor = mix.beta_factor
+    beta_eff = cfg.beta * one * beta_factor
+    precision_c = None if u_c is None else stage.hessian_c / beta_eff
+    out = sampler.weigh(S, V, U_m, cfg.noise, cfg.lambda_, k_eff, u_c, precision_c, cfg.ess_target)
+    if cfg.num_active is not None:
+        out = out._replace(num_excluded=out.num_excluded - (K - cfg.num_active))
+    if cfg.greedy_on is not False:
+        out = _select(cfg.greedy_on, _greedy(out, V), out)
+    return out, k_eff, beta_eff, beta_factor
+
+
+def _plan_stage(cfg: _Config, stage: _ILQGStage, out: sampler.SampleStep, U_prev):
+    """The plan returned: the weighted mean, ``u_iLQG`` for the iLQG variant, or a
+    fallback (iLQG's plan, else the previous one) where the mean is not usable."""
+    result = stage.result
+    backup = U_prev if result is None else _select(cfg.ilqg_on, result.U, U_prev)
+    plan = jnp.where(out.valid, out.U, backup)
+    if cfg.ilqg_plan_on is not False:
+        plan = _select(cfg.ilqg_plan_on, result.U, plan)
+    plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
+    chex.assert_shape(plan, U_prev.shape)
+    fallback = _and(~out.valid, _not(cfg.ilqg_plan_on))
+    return plan, jnp.asarray(fallback, bool)
+
+
+def _prediction(stage: _ILQGStage, out: sampler.SampleStep, trajs, plan):
+    """The plan's own trajectory, where the plan is the heaviest sample (one-hot
+    weights) or iLQG's plan, bit for bit; else none is valid."""
+    heaviest = jax.tree.map(lambda a: a[jnp.argmax(out.weights)], trajs)
+    from_sample = jnp.all(heaviest.U == plan)
+    traj = jax.tree.map(
+        lambda a, b: jnp.where(from_sample, a, b), heaviest, stage.result.trajectory
+    )
+    return ilqg_lib.predict(traj, plan)
+
+
 def sampler_controller(
     task: Task,
     *,
@@ -199,6 +520,9 @@ def sampler_controller(
     sample_around: str = "previous",
     covariance: str = "quu",
     candidates: bool = False,
+    greedy: bool = False,
+    plan_from_ilqg: bool = False,
+    num_active: int | None = None,
     ilqg: ilqg_lib.ILQGParams | None = None,
     ilqg_kwargs: dict | None = None,
     ess_target: float | None = None,
@@ -209,7 +533,7 @@ def sampler_controller(
     merge_rollouts: bool = True,
     reuse_nominal: bool = True,
 ) -> Controller:
-    """The general sampling controller that MPPI, InTO and naive are made of.
+    """The general sampling controller that MPPI, InTO, naive and PS are made of.
 
     ``lambda_`` is the fixed temperature; with ``ess_target`` in ``(0, 1]`` it is
     ignored (may be ``None``) and chosen each step. ``mixing="agreement"`` makes
@@ -221,184 +545,79 @@ def sampler_controller(
     weighted by the same formula as the noisy samples (as if drawn from ``q``), so
     with greedy weights the plan is never worse on ``S`` than the best candidate,
     and the iLQG term can favour ``u_iLQG`` itself. ``num_samples`` counts them: at
-    least one noisy sample must remain.
+    least one noisy sample must remain (none needed with ``greedy``).
 
-    ``lambda_``, ``beta``, ``k`` and a scalar ``noise_sigma`` may be traced arrays,
-    and ``sample_around`` / ``candidates`` / ``covariance`` traced booleans (``True``:
-    around ``u_iLQG``; with the candidates; ``"schur"``). Build the controller inside
-    the jitted function: one compiled program then serves every value, and a sweep is
-    a ``vmap`` over them. Range checks only run on concrete values; with a traced
-    ``k`` the iLQG term is always computed.
+    ``greedy=True`` returns the finite sample of least cost ``S`` instead of the
+    weighted mean (predictive sampling, :func:`into_jax.ps.ps`: MPPI's
+    ``lambda -> 0`` limit). ``plan_from_ilqg=True`` returns ``u_iLQG`` itself (the
+    iLQG controller as a configuration of this one, for a batch of methods).
+    ``num_active`` (``None``: all): only the first ``num_active`` of the
+    ``num_samples`` samples count; the rest weigh nothing. Samples are drawn so that
+    the first ``n`` of a draw of ``K`` are a draw of ``n`` (JAX's partitionable
+    threefry), so a padded controller weighs the same samples as an unpadded one.
+
+    Traced settings: ``lambda_``, ``beta``, ``k``, a scalar ``noise_sigma`` and
+    ``num_active`` may be traced arrays, and ``use_ilqg``, ``sample_around``,
+    ``candidates``, ``covariance``, ``greedy``, ``plan_from_ilqg`` traced booleans
+    (``True``: with iLQG; around ``u_iLQG``; with the candidates; ``"schur"``; ...).
+    Build the controller inside the jitted function: one compiled program then serves
+    every value, and a batch of variants (of several methods) is a ``vmap`` over them.
+    A traced switch computes everything it may need (a traced ``use_ilqg`` runs iLQG
+    and ignores it where off). Range checks only run on concrete values.
 
     ``ilqg``: iLQG's settings (:class:`~into_jax.ilqg.ILQGParams`, checked by
     :func:`~into_jax.ilqg.make_params`; ``None``: its defaults). ``ilqg_kwargs``, flat
-    keywords of ``make_params`` (the older spelling), replace fields of ``ilqg``.
+    keywords of ``make_params``, replace fields of ``ilqg``.
 
     ``merge_rollouts`` (a speed switch; results are the same): when the samples do not
     depend on iLQG (``sample_around="previous"``), roll them out in the same batch as
     iLQG's line search, and take the candidates' trajectories from iLQG itself.
+    ``reuse_nominal`` (a speed switch): iLQG's nominal trajectory from the previous
+    step's prediction (:func:`into_jax.ilqg.nominal_trajectory`).
     """
-    num_samples = check_int("num_samples", num_samples)
-    if ess_target is None:
-        lambda_ = check_positive("lambda_", lambda_)
-    else:
-        ess_target = check_ess_target(ess_target)
-    beta = check_positive("beta", beta)
-    k = check_unit("k", k)
-    # sample_around and candidates may be traced booleans (True: around u_iLQG; with
-    # the candidates), so that a sweep over them is one program.
-    around_traced = is_traced(sample_around)
-    if not around_traced:
-        check_choice("sample_around", sample_around, ("previous", "ilqg"))
-    if not sampler.is_traced(covariance):  # a traced bool: True is "schur"
-        check_choice("covariance", covariance, ("quu", "schur"))
-    check_choice("mixing", mixing, ("fixed", "agreement"))
-    candidates_traced = is_traced(candidates)
-    if not candidates_traced and not isinstance(candidates, bool):
-        raise TypeError(f"candidates: expected a bool, got {candidates!r}")
-    if mixing == "agreement":
-        k_min = check_unit("k_min", k_min)
-        if k_min > k:
-            raise ValueError(f"k_min: must be <= k (k_max) = {k}, got {k_min}")
-        beta_max_factor = check_beta_max_factor(beta_max_factor)
-        if not isinstance(adapt_beta, bool):
-            raise TypeError(f"adapt_beta: expected a bool, got {adapt_beta!r}")
-    # A traced k may be anything in [0, 1]: keep the iLQG term in the program.
-    k_on = is_traced(k) or k > 0
-    around_ilqg = around_traced or sample_around == "ilqg"
-    if (k_on or around_ilqg or mixing == "agreement") and not use_ilqg:
-        raise ValueError("k > 0, sample_around='ilqg' or mixing='agreement' needs iLQG")
-    candidates_on = candidates_traced or candidates
-    num_candidates = (1 + int(use_ilqg)) if candidates_on else 0
-    if num_samples <= num_candidates:
-        raise ValueError(
-            f"num_samples: with candidates=True it counts the {num_candidates} zero-noise "
-            f"candidates and must be >= {num_candidates + 1}, got {num_samples}"
-        )
-    noise = sampler.make_noise(noise_sigma, task.nu)
-    params = ilqg_config(ilqg, ilqg_kwargs)
-    adaptive_mixing = mixing == "agreement" and k_on
-
-    # Samples around the previous plan do not depend on iLQG: they join its line search
-    # in one batched rollout (one sequential pass over the horizon, not two), and the
-    # candidates reuse iLQG's own trajectories of U_prev and u_iLQG (no rollout).
-    if not isinstance(merge_rollouts, bool):
-        raise TypeError(f"merge_rollouts: expected a bool, got {merge_rollouts!r}")
-    merged = merge_rollouts and use_ilqg and not around_ilqg
-    if not isinstance(reuse_nominal, bool):
-        raise TypeError(f"reuse_nominal: expected a bool, got {reuse_nominal!r}")
-    predicting = reuse_nominal and use_ilqg
-    num_rolled = num_samples - (num_candidates if candidates is True else 0)
+    cfg = _configure(task, dict(locals()))
 
     def explain(state: PlanState, x: jax.Array, key: jax.Array) -> StepSamples:
         task.check_state(x)
         task.check_plan(state.U, "state.U")
         U_prev = state.U.astype(x.dtype)
-        dtype = x.dtype
-        one = jnp.ones((), dtype)
-        hessian_c = jnp.zeros((task.horizon, task.nu, task.nu), dtype)
-        nominal = {}
-        if use_ilqg and state.prediction is not None:
-            nominal_traj, reused = ilqg_lib.nominal_trajectory(task, x, U_prev, state.prediction)
-            nominal = dict(nominal=nominal_traj, nominal_reused=reused)
-        if merged:
-            V = sampler.sample_controls(key, U_prev, noise, num_samples, task)
-            extra = V[num_samples - num_rolled :]
-            result = ilqg_lib.solve(task, x, U_prev, params, extra=extra, **nominal)
-        elif use_ilqg:
-            result = ilqg_lib.solve(task, x, U_prev, params, **nominal)
-        if use_ilqg:
-            hessian_c, valid_c = ilqg_precision(result, 1.0, covariance)
-            k_eff = jnp.where(valid_c, k, 0.0) if k_on else 0.0
-            if around_traced:
-                U_m = jnp.where(jnp.asarray(sample_around, bool), result.U, U_prev)
-            else:
-                U_m = result.U if around_ilqg else U_prev
-            u_c = result.U if k_on else None
-            info_ilqg = ilqg_lib.ILQGInfo.of(result)
-            backup = result.U
-            ilqg_used = valid_c & k_on & (jnp.asarray(k) > 0)
-        else:
-            result, valid_c, k_eff, u_c, info_ilqg = None, jnp.zeros((), bool), 0.0, None, None
-            U_m, backup, ilqg_used = U_prev, U_prev, jnp.zeros((), bool)
-        if not merged:
-            V = sampler.sample_controls(key, U_m, noise, num_samples, task)
-        if candidates_on:
-            use = jnp.asarray(candidates, bool)
-            V = V.at[0].set(jnp.where(use, task.clip_controls(U_prev), V[0]))
-            if use_ilqg:
-                V = V.at[1].set(jnp.where(use, result.U, V[1]))
-        if merged:
-            trajs = result.extra
-            if num_rolled < num_samples:  # static candidates: iLQG's own trajectories
-                cands = jax.tree.map(
-                    lambda a, b: jnp.stack([a, b]), result.nominal, result.trajectory
-                )
-                trajs = jax.tree.map(lambda c, r: jnp.concatenate([c, r]), cands, trajs)
-            elif candidates_on:  # traced candidates: every slot was rolled out
-                for i, t in enumerate((result.nominal, result.trajectory)):
-                    trajs = jax.tree.map(
-                        lambda a, b, i=i: a.at[i].set(jnp.where(use, b, a[i])), trajs, t
-                    )
-        else:
-            trajs = rollout_batch(task, x, V)
+        V_merged = extra = None
+        if cfg.merged:
+            V_merged = sampler.sample_controls(key, U_prev, cfg.noise, cfg.num_samples, task)
+            if not cfg.static_candidates:  # every slot joins the line search
+                V_merged = _insert_candidates(task, cfg, V_merged, U_prev, None)
+            extra = V_merged[2:] if cfg.static_candidates else V_merged
+        stage = _ilqg_stage(task, cfg, state, x, U_prev, extra)
+        V, U_m, trajs = _samples_stage(task, cfg, x, key, U_prev, stage, V_merged)
         # Sample i's trajectory is trajs[i], whichever way (merged, candidates) it came.
-        chex.assert_shape(V, (num_samples, task.horizon, task.nu))
+        chex.assert_shape(V, (cfg.num_samples, task.horizon, task.nu))
         chex.assert_shape(trajs.U, V.shape)
-        chex.assert_shape(trajs.X, (num_samples, task.horizon + 1, task.nx))
-        S = trajs.inference_cost
-        beta_eff = beta * one
-        if adaptive_mixing:
-            S_c = result.trajectory.inference_cost  # S(u_iLQG), from iLQG's own rollout
-            mix = agreement_mixing(
-                S,
-                S_c,
-                k_max=k,
-                k_min=k_min,
-                adapt_beta=adapt_beta,
-                beta_max_factor=beta_max_factor,
-            )
-            k_eff = jnp.where(valid_c, mix.k, 0.0)
-            beta_factor = mix.beta_factor
-        else:
-            beta_factor = one
-        beta_eff = beta_eff * beta_factor
-        out = sampler.weigh(
-            S,
-            V,
-            U_m,
-            noise,
-            lambda_,
-            k_eff,
-            u_c,
-            None if u_c is None else hessian_c / beta_eff,
-            ess_target,
-        )
-        plan = jnp.where(out.valid, out.U, backup)
-        plan = jnp.where(jnp.all(jnp.isfinite(plan)), plan, U_prev)
-        chex.assert_shape(plan, U_prev.shape)
+        chex.assert_shape(trajs.X, (cfg.num_samples, task.horizon + 1, task.nx))
+        out, k_eff, beta_eff, beta_factor = _weights_stage(task, cfg, stage, V, U_m, trajs)
+        plan, fallback = _plan_stage(cfg, stage, out, U_prev)
         prediction = None
-        if nominal:
-            # The plan's own trajectory, where the plan is the heaviest sample (one-hot
-            # weights) or iLQG's plan (the fallback), bit for bit; else none is valid.
-            heaviest = jax.tree.map(lambda a: a[jnp.argmax(out.weights)], trajs)
-            from_sample = jnp.all(heaviest.U == plan)
-            traj = jax.tree.map(
-                lambda a, b: jnp.where(from_sample, a, b), heaviest, result.trajectory
-            )
-            prediction = ilqg_lib.predict(traj, plan)
+        if state.prediction is not None and cfg.ilqg_maybe:
+            prediction = _prediction(stage, out, trajs, plan)
+        dtype = x.dtype
+        ess, diagnostics = out.ess, out.diagnostics
+        if cfg.ilqg_plan_on is not False:  # the iLQG variant reports no weights
+            ess = jnp.where(cfg.ilqg_plan_on, jnp.nan, ess)
+            diagnostics = diagnostics._replace(greedy=diagnostics.greedy & _not(cfg.ilqg_plan_on))
+        ilqg_used = _and(_and(stage.valid_c, cfg.ilqg_on), cfg.k_on)
+        if cfg.k_on:
+            ilqg_used = _and(ilqg_used, jnp.asarray(cfg.k) > 0)
         info = SamplerInfo(
             weights=out.weights,
-            ess=out.ess,
+            ess=ess,
             sample_costs=out.costs,
-            ilqg=info_ilqg,
-            ilqg_used=ilqg_used,
-            fallback=~out.valid,
+            ilqg=stage.info,
+            ilqg_used=jnp.asarray(ilqg_used, bool),
+            fallback=fallback,
             lambda_=out.lambda_,
             num_excluded=out.num_excluded,
             k=jnp.asarray(k_eff, dtype),
             beta_factor=beta_factor,
-            diagnostics=out.diagnostics,
+            diagnostics=diagnostics,
         )
         return StepSamples(
             x=x,
@@ -406,7 +625,7 @@ def sampler_controller(
             U_m=U_m,
             V=V,
             X=trajs.X,
-            costs=S,
+            costs=out.costs,
             log_weights=out.log_weights,
             weights=out.weights,
             ess=out.ess,
@@ -414,10 +633,10 @@ def sampler_controller(
             plan=plan,
             u=plan[0],
             next_U=shift_plan(plan),
-            ilqg=result,
-            hessian_c=hessian_c,
-            ilqg_valid=valid_c,
-            noise_precision=noise.precision.astype(dtype),
+            ilqg=stage.result,
+            hessian_c=stage.hessian_c,
+            ilqg_valid=jnp.asarray(stage.valid_c, bool),
+            noise_precision=cfg.noise.precision.astype(dtype),
             lambda_=out.lambda_.astype(dtype),
             k=jnp.asarray(k_eff, dtype),
             beta=jnp.asarray(beta_eff, dtype),
@@ -429,4 +648,138 @@ def sampler_controller(
         s = explain(state, x, key)
         return s.u, PlanState(U=s.next_U, prediction=s.prediction), s.info
 
-    return Controller(make_init(task, predict=predicting), step, explain)
+    return Controller(make_init(task, predict=cfg.predicting), step, explain)
+
+
+def sampler_method(form: Callable[..., dict]) -> Callable[..., Controller]:
+    """A method's factory from its *form*: ``form(**hyperparameters)`` returns the
+    keywords of :func:`sampler_controller` that the method is.
+
+    The factory is ``factory(task, **hyperparameters) = sampler_controller(task,
+    **form(**hyperparameters))``, with ``form``'s keyword-only signature and
+    docstring (so :func:`into_jax.methods.valid_keys` reads its hyperparameters), and
+    ``factory.sampler_form = form``: a batch of several methods on one task builds
+    one :func:`sampler_controller` of their forms with the differing settings traced
+    (``into-bench run --batch-variants``).
+    """
+
+    @functools.wraps(form)
+    def factory(task: Task, **hyperparameters: Any) -> Controller:
+        return sampler_controller(task, **form(**hyperparameters))
+
+    sig = inspect.signature(form)
+    task_param = inspect.Parameter("task", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=Task)
+    factory.__signature__ = sig.replace(
+        parameters=[task_param, *sig.parameters.values()], return_annotation=Controller
+    )
+    factory.__kwdefaults__ = form.__kwdefaults__  # the defaults, as a function's own
+    factory.sampler_form = form
+    return factory
+
+
+# The settings of sampler_controller that a batch of variants can trace (one compiled
+# program for every value), with the form each takes as a traced input.
+_BOOL_CHOICES = {"sample_around": ("previous", "ilqg"), "covariance": ("quu", "schur")}
+_BOOL_SWITCHES = ("use_ilqg", "candidates", "greedy", "plan_from_ilqg")
+_NUMBERS = ("lambda_", "beta", "k", "noise_sigma", "ess_target")
+TRACEABLE = (*_NUMBERS, "num_active", *_BOOL_SWITCHES, *_BOOL_CHOICES)
+
+
+def traced_form(key: str, value: Any) -> bool | float | int | None:
+    """The value a setting of :func:`sampler_controller` takes as a traced input
+    (``"ilqg"`` and ``"schur"`` -> ``True``, a number -> ``float``, a count -> ``int``),
+    or ``None`` where it cannot be traced (``None``, a vector ``noise_sigma``, a key
+    outside :data:`TRACEABLE`) and stays static.
+
+    Examples:
+      >>> from into_jax.sampling import traced_form
+      >>> traced_form("sample_around", "ilqg"), traced_form("k", 1), traced_form("k", None)
+      (True, 1.0, None)
+    """
+    if key in _BOOL_CHOICES:
+        choices = _BOOL_CHOICES[key]
+        return value == choices[1] if value in choices else None
+    if key in _BOOL_SWITCHES:
+        return bool(value) if isinstance(value, (bool, np.bool_)) else None
+    if key == "num_active":
+        ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        return int(value) if ok else None
+    if key not in _NUMBERS or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if np.isfinite(value) else None
+
+
+def complete_form(form: dict) -> dict:
+    """``form`` with every keyword of :func:`sampler_controller` it leaves out at its
+    default, and iLQG's settings as one checked ``ILQGParams`` (so two forms compare
+    key by key)."""
+    sig = inspect.signature(sampler_controller).parameters
+    unknown = sorted(set(form) - set(sig) - {"task"})
+    if unknown:
+        raise TypeError(f"form: unexpected keyword {unknown[0]!r} of sampler_controller")
+    full = {k: p.default for k, p in sig.items() if p.kind is p.KEYWORD_ONLY}
+    missing = sorted(k for k, v in full.items() if v is inspect.Parameter.empty and k not in form)
+    if missing:
+        raise TypeError(f"form: missing the keyword {missing[0]!r} of sampler_controller")
+    full = {**full, **form}
+    full["ilqg"], full["ilqg_kwargs"] = ilqg_config(full["ilqg"], full["ilqg_kwargs"]), None
+    return full
+
+
+def batch_forms(forms: list[dict]) -> tuple[dict, dict[str, np.ndarray]]:
+    """One :func:`sampler_controller` for several variants (of one method or several).
+
+    ``forms``: the keywords of each variant (a method's ``sampler_form``,
+    :func:`into_jax.methods.sampler_form`). Returns ``(static, columns)``: the
+    keywords every variant shares, and for each keyword that differs an array with
+    one traced value per variant (:func:`traced_form`), so that::
+
+        jax.vmap(lambda row: run_episodes(task, sampler_controller(task, **static, **row),
+                                          x0s, keys))(columns)
+
+    runs every variant in one compiled program, each as its own controller would (to
+    rounding). Variants with different sample counts are padded to the largest:
+    ``num_active`` is each one's own count (:func:`sampler_controller`).
+
+    Raises:
+      ValueError: the variants differ in a setting that cannot be traced (named).
+
+    Examples:
+      >>> from into_jax.sampling import batch_forms
+      >>> static, cols = batch_forms([
+      ...     dict(num_samples=8, lambda_=0.1, use_ilqg=False, k=0.0),
+      ...     dict(num_samples=4, lambda_=0.5, use_ilqg=True, k=1.0, beta=0.25),
+      ... ])
+      >>> static["num_samples"], sorted(cols)
+      (8, ['beta', 'k', 'lambda_', 'num_active', 'use_ilqg'])
+      >>> cols["num_active"].tolist(), cols["use_ilqg"].tolist()
+      ([8, 4], [False, True])
+    """
+    if not forms:
+        raise ValueError("forms: expected at least one variant")
+    forms = [complete_form(f) for f in forms]
+    counts = [f["num_samples"] for f in forms]
+    if len(set(counts)) > 1:
+        if any(f["num_active"] is not None for f in forms):
+            raise ValueError("num_active: variants with their own num_active cannot be padded")
+        forms = [{**f, "num_samples": max(counts), "num_active": f["num_samples"]} for f in forms]
+    varying = [k for k in forms[0] if any(_differ(f[k], forms[0][k]) for f in forms[1:])]
+    columns = {}
+    for key in varying:
+        values = [traced_form(key, f[key]) for f in forms]
+        if any(v is None for v in values):
+            raise ValueError(
+                f"{key}: the variants differ in {key!r}, which cannot be traced "
+                f"(traceable: {', '.join(TRACEABLE)}); run them as separate programs"
+            )
+        columns[key] = np.asarray(values)
+    static = {k: v for k, v in forms[0].items() if k not in columns}
+    return static, columns
+
+
+def _differ(a: Any, b: Any) -> bool:
+    """Two settings differ (arrays and tuples compared by value)."""
+    try:
+        return not bool(np.all(np.asarray(a) == np.asarray(b))) or np.shape(a) != np.shape(b)
+    except (TypeError, ValueError):
+        return a != b

@@ -151,8 +151,9 @@ def test_resume_of_a_group(batched, separate, tmp_path, monkeypatch):
 
 
 def test_ablation_variants_form_one_group():
-    """All of ablate's cartpole variants share one program; pairs that differ in
-    something static (num_samples, a vector noise_sigma, the method) do not."""
+    """All of ablate's cartpole variants share one program, and so do the sampler
+    methods of a task (sample counts padded); pairs that differ in something static (a
+    vector noise_sigma, the mixing rule, a method that is not a sampler) do not."""
     import tasks as task_registry
     from into_jax import methods
 
@@ -168,26 +169,39 @@ def test_ablation_variants_form_one_group():
         "into",
         "mppi",
         "into[k=0.5]",
-        "into[num_samples=4]",  # static
+        "into[num_samples=4]",  # padded
         "into[noise_sigma=[0.1]]",  # a vector noise_sigma is static
         "into[noise_sigma=[0.2]]",
         "mppi[lambda_=0.3]",
         "into[k=1]",  # the settings of into, in the group all the same
-        "into-adaptive",  # into-adaptive is not batched
+        "ilqg",
+        "ps[use_ilqg=true]",
+        "cem",  # not a sampler configuration
+        "into-adaptive",  # the agreement rule: static
         "into-adaptive[beta=0.1]",
     ]
     pairs = cli.method_pairs(parser, ["cartpole"], specs, {}, {})
     settings = {p.key: pair_settings(p, task, [0]) for p in pairs}
     groups = [[p.label for p in g] for g in runner.group_pairs(pairs, settings)]
     assert groups == [
-        ["into", "into[k=0.5]", "into[k=1]"],
-        ["mppi", "mppi[lambda_=0.3]"],
-        ["into[num_samples=4]"],
+        ["into", "mppi", "into[k=0.5]", "into[num_samples=4]", "mppi[lambda_=0.3]"]
+        + ["into[k=1]", "ilqg", "ps[use_ilqg=true]"],
         ["into[noise_sigma=[0.1]]"],
         ["into[noise_sigma=[0.2]]"],
-        ["into-adaptive"],
-        ["into-adaptive[beta=0.1]"],
+        ["cem"],
+        ["into-adaptive", "into-adaptive[beta=0.1]"],
     ]
+    batch = [p for p in pairs if p.label in groups[0]]
+    assert runner.varying_keys(batch, settings) == (
+        "beta",
+        "candidates",
+        "greedy",
+        "k",
+        "lambda_",
+        "num_active",
+        "plan_from_ilqg",
+        "use_ilqg",
+    )
     # Pairs that differ in nothing traceable run alone (nothing to vmap over).
     pairs = [p for p in pairs if p.label in ("into", "into[k=1]")]
     assert [len(g) for g in runner.group_pairs(pairs, settings)] == [1, 1]

@@ -11,7 +11,6 @@ import tasks
 from into_jax.cem import CEMInfo
 from into_jax.gradshoot import GradShootInfo
 from into_jax.ilqg import ILQGInfo
-from into_jax.ps import PSInfo
 from into_jax.sampling import SamplerInfo
 
 
@@ -113,7 +112,6 @@ def test_guard_fired_reads_each_info_s_guard():
     cases = [
         (ILQGInfo, "nonfinite"),
         (GradShootInfo, "nonfinite"),
-        (PSInfo, "fallback"),
         (CEMInfo, "fallback"),
         (SamplerInfo, "fallback"),
     ]
