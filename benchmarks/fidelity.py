@@ -17,7 +17,7 @@ diagnostics of :class:`into_jax.mpc.StepDiagnostics`: the fraction of greedy ste
 ``log10`` of the spread of ``S/lambda`` and of the KL terms over the samples.
 
     python -m benchmarks.fidelity --task cartpole --seeds 5 --episode-steps 800 \\
-        --out benchmarks/results/fidelity_cartpole
+        --out benchmarks/results/tables/fidelity_cpu_cartpole
 
 ``--resume`` skips groups whose JSON is already in ``--out``; each group's JSON is
 written as soon as it finishes.

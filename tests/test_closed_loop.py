@@ -2,7 +2,7 @@
 
 InTO runs at its default, the recommended preset (the paper's settings plus the
 zero-noise candidates), which swings up at the paper's K, lambda, beta, k and noise
-(benchmarks/results/table_cpu_cartpole20: 20/20). iLQG runs at the paper's settings.
+(benchmarks/results/tables/table_cpu_cartpole20: 20/20). iLQG runs at the paper's settings.
 The naive combination and MPPI run with less sampling noise (MPPI with more samples):
 at the paper's Sigma = 0.25 I with 3 samples they do not swing up reliably (naive
 12/20, MPPI 0/20 in the same table); this test checks the machinery, the benchmark

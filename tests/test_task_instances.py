@@ -255,11 +255,11 @@ def test_bad_weights_on_a_contact_task_name_its_sizes():
 
 
 def test_straight_arm_meets_each_obstacle_where_the_closed_form_frame_points_at_it():
-    # benchmarks/obstacle_course.py's sweep: with q2 = q3 = 0 the arm points along
+    # benchmarks/probes/obstacle_course.py's sweep: with q2 = q3 = 0 the arm points along
     # phi1 = pi/2 + ref - q1 (ref = -90 rad), so it is centred on an obstacle at angle
     # theta where q1 = pi/2 - 90 - theta (mod 2 pi); six crossings lie between start
     # and goal, the last one ending before the goal.
-    from benchmarks.obstacle_course import touching_intervals
+    from benchmarks.probes.obstacle_course import touching_intervals
 
     m = obstacle_avoidance.make().mj_model
     step = 0.005

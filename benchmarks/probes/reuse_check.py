@@ -6,7 +6,7 @@ from the previous step's prediction and once with a rollout of its own, and prin
 many steps reused the prediction and the largest difference of the visited states and
 applied controls (0 means bit for bit).
 
-    python -m benchmarks.reuse_check --task cartpole --method into --steps 60
+    python -m benchmarks.probes.reuse_check --task cartpole --method into --steps 60
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ SAMPLER_METHODS = {"into": dict(use_ilqg=True), "naive": dict(k=0.0, sample_arou
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.reuse_check", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.reuse_check", description=__doc__)
     p.add_argument("--task", default="cartpole")
     p.add_argument("--method", default="into", choices=("into", "naive", "ilqg"))
     p.add_argument("--steps", type=int, default=60)

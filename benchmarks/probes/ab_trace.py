@@ -1,12 +1,12 @@
 """Cold tracing and compile time of one program at several git revisions.
 
-    python -m benchmarks.ab_trace --revs HEAD,worktree --programs step,episode \\
+    python -m benchmarks.probes.ab_trace --revs HEAD,worktree --programs step,episode \\
         --task cartpole --method into --rounds 2 \\
-        --out benchmarks/results/ab_trace_cpu_cartpole.json
+        --out ab_trace_cpu_cartpole.json
 
 Each revision's package is a ``git archive`` of it in a temporary folder (``worktree``:
 this checkout as it is on disk; a folder: its ``into_jax`` and ``tasks``, for machines
-without ``.git``, made by ``bash benchmarks/gpu_run.sh prepare``). Every measurement
+without ``.git``, made by ``bash benchmarks/probes/gpu_run.sh prepare``). Every measurement
 runs in a process of its own with the persistent compilation cache off, so every
 compile is cold; the order of the revisions alternates over ``--rounds``. Programs:
 
@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PROGRAMS = ("step", "control", "episode")
 NO_OPTIONS = "[no-options]"  # a revision compiled without its XLA options
 
@@ -111,7 +111,7 @@ def _path_first(path: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.ab_trace", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.ab_trace", description=__doc__)
     p.add_argument("--revs", default="HEAD,worktree", help="comma-separated git revisions")
     p.add_argument("--programs", default="step", help=f"comma-separated, of {PROGRAMS}")
     p.add_argument("--task", default="cartpole")

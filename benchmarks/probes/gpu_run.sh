@@ -1,19 +1,21 @@
 #!/usr/bin/env bash
-# The GPU measurements prepared for a lent card (benchmarks/PERF.md, "GPU").
+# The GPU measurements of docs/PERF.md, for a card (its "To run on a card" section).
 #
-#   bash benchmarks/gpu_run.sh prepare      # here, once: saved lqr.py revisions in .ab/
-#   bash benchmarks/gpu_run.sh perf         # on the card: perf, ab_merge, ab_lqr (~9 min)
-#   bash benchmarks/gpu_run.sh push [S] [M] # on the card: push_object table, S s, methods M
-#   bash benchmarks/gpu_run.sh reuse TASK [S] [LS] # on the card: reuse_nominal A/B (ab_merge),
-#                                           # line search LS (parallel|backtracking|both)
-#   bash benchmarks/gpu_run.sh flags [S] [V] # on the card: XLA command-buffer flags A/B
-#   bash benchmarks/gpu_run.sh boxqp        # on the card: box QP while loop vs unrolled
-#   bash benchmarks/gpu_run.sh trace [S] [P] # on the card: cold compile before/after (ab_trace)
-#   bash benchmarks/gpu_run.sh rk4 [S]      # on the card: RK4 stages rolled vs unrolled
+#   bash benchmarks/probes/gpu_run.sh prepare   # here, once: saved lqr.py revisions in .ab/
+#   bash benchmarks/probes/gpu_run.sh perf      # on the card: perf, ab_merge, ab_lqr (~9 min)
+#   bash benchmarks/probes/gpu_run.sh push [S] [M]  # on the card: push_object table, S s, methods M
+#   bash benchmarks/probes/gpu_run.sh reuse TASK [S] [LS]  # on the card: reuse_nominal A/B
+#                                               # (ab_merge), line search LS
+#                                               # (parallel|backtracking|both)
+#   bash benchmarks/probes/gpu_run.sh flags [S] [V]  # on the card: XLA command-buffer flags A/B
+#   bash benchmarks/probes/gpu_run.sh boxqp     # on the card: box QP while loop vs unrolled
+#   bash benchmarks/probes/gpu_run.sh trace [S] [P]  # on the card: cold compile before/after
+#                                               # (ab_trace)
+#   bash benchmarks/probes/gpu_run.sh rk4 [S]   # on the card: RK4 stages rolled vs unrolled
 #
-# The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (see the
-# device notes in PERF.md), installed once per machine into /tmp/site. Outputs go to
-# $OUT (the device tool's folder that comes back).
+# The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (the download
+# command is in docs/PERF.md, "To run on a card"), installed once per machine into
+# /tmp/site. Outputs go to $OUT (the folder that comes back from the card).
 set -u
 export PYTHONUNBUFFERED=1
 case "${1:-}" in
@@ -22,7 +24,8 @@ prepare)
   for rev in 4f84b4e 438b267; do git show "$rev:into_jax/lqr.py" > ".ab/lqr_$rev.py"; done
   sed 's/^BOX_QP_UNROLL: int | str | None = "auto"/BOX_QP_UNROLL: int | str | None = None/' \
     into_jax/lqr.py > .ab/lqr_while.py
-  # The package before the tracing changes of PERF.md section 16, for ab_trace.
+  # The package before the batched loop carries (docs/PERF.md, "What changed and why"),
+  # for ab_trace.
   rm -rf .ab/rev_1886822 && mkdir -p .ab/rev_1886822
   git archive 1886822 into_jax tasks | tar x -C .ab/rev_1886822
   for n in 2 8; do
@@ -45,10 +48,10 @@ perf)
     --methods into,mppi,naive,ilqg --seeds 1,20 --episode-steps 100 --pieces --repeats 20 \
     --out "$OUT/perf_gpu_cartpole.json" --json "$OUT/perf_gpu_summary.json" > "$OUT/perf.log" 2>&1
   echo "perf rc=$?"; grep -v -i warn "$OUT/perf.log" | tail -40
-  timeout 140 python3 -m benchmarks.ab_merge --task cartpole --repeats 20 --rounds 5 \
+  timeout 140 python3 -m benchmarks.probes.ab_merge --task cartpole --repeats 20 --rounds 5 \
     --out "$OUT/ab_merge_gpu_cartpole.json" > "$OUT/ab_merge.log" 2>&1
   echo "ab_merge rc=$?"; tail -12 "$OUT/ab_merge.log"
-  timeout 150 python3 -m benchmarks.ab_lqr --revs .ab/lqr_4f84b4e.py,.ab/lqr_438b267.py,worktree \
+  timeout 150 python3 -m benchmarks.probes.ab_lqr --revs .ab/lqr_4f84b4e.py,.ab/lqr_438b267.py,worktree \
     --solve --repeats 20 --rounds 3 --out "$OUT/ab_lqr_gpu.json" > "$OUT/ab_lqr.log" 2>&1
   echo "ab_lqr rc=$?"; tail -12 "$OUT/ab_lqr.log"
   ;;
@@ -64,15 +67,15 @@ push)
   ;;
 reuse)
   # iLQG's nominal from the previous step's prediction, against a rollout of its own,
-  # at a closed-loop state (PERF.md section 15).
-  timeout "${3:-240}" python3 -m benchmarks.ab_merge --task "${2:-cartpole}" --candidates on \
+  # at a closed-loop state (docs/PERF.md, "One H200").
+  timeout "${3:-240}" python3 -m benchmarks.probes.ab_merge --task "${2:-cartpole}" --candidates on \
     --merged on --reuse both --line-search "${4:-parallel}" --warm-steps 50 --repeats 20 --rounds 5 \
     --out "$OUT/ab_reuse_gpu_${2:-cartpole}.json" > "$OUT/reuse_${2:-cartpole}.log" 2>&1
   echo "reuse rc=$?"; grep -v -i warn "$OUT/reuse_${2:-cartpole}.log" | tail -12
   ;;
 flags)
   # XLA's command buffers (CUDA graphs): what this XLA offers, then the InTO step and
-  # the bare rollout under each setting, one process each (PERF.md section 15).
+  # the bare rollout under each setting, one process each (docs/PERF.md, "One H200").
   XLA_FLAGS=--help timeout 60 python3 -c "import jax; jax.numpy.zeros(1)" > /tmp/xla_help.txt 2>&1
   grep -i -E -A3 'command_buffer|graph_min|graph_enable|graph_level' /tmp/xla_help.txt \
     > "$OUT/xla_command_buffer_flags.txt"
@@ -84,7 +87,7 @@ flags)
     plus) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" ;;
     min1) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL --xla_gpu_graph_min_graph_size=1" ;;
     esac
-    XLA_FLAGS="$f" timeout "${2:-100}" python3 -m benchmarks.ab_merge --task cartpole \
+    XLA_FLAGS="$f" timeout "${2:-100}" python3 -m benchmarks.probes.ab_merge --task cartpole \
       --candidates on --merged on --reuse on --warm-steps 20 --repeats 20 --rounds 3 \
       --out "$OUT/ab_flags_$v.json" > "$OUT/flags_$v.log" 2>&1
     echo "flags $v ($f) rc=$?"; grep -v -i warn "$OUT/flags_$v.log" | tail -3
@@ -92,34 +95,34 @@ flags)
   ;;
 trace)
   # Cold tracing and compile of the InTO MPC step and the 2-seed episode program,
-  # before (.ab/rev_1886822) and after the tracing changes of PERF.md section 16.
-  timeout "${2:-200}" python3 -m benchmarks.ab_trace --revs .ab/rev_1886822,worktree \
+  # before (.ab/rev_1886822) and after the batched loop carries (docs/PERF.md).
+  timeout "${2:-200}" python3 -m benchmarks.probes.ab_trace --revs .ab/rev_1886822,worktree \
     --programs "${3:-step}" --task cartpole --method into --rounds 1 \
     --out "$OUT/ab_trace_gpu.json" > "$OUT/trace.log" 2>&1
   echo "trace rc=$?"; grep -v -i warn "$OUT/trace.log" | tail -8
   ;;
 rk4)
   # The InTO controller step with the RK4 stages unrolled (mjx.step) and rolled
-  # (dynamics.rolled_rk4_step, "auto"): compile and run time (PERF.md section 17).
-  timeout "${2:-240}" python3 -m benchmarks.compile_probe rk4-unroll --task cartpole \
+  # (dynamics.rolled_rk4_step, "auto"): compile and run time (docs/PERF.md, "One H200").
+  timeout "${2:-240}" python3 -m benchmarks.probes.compile_probe rk4-unroll --task cartpole \
     --out "$OUT/compile_probe_gpu_rk4.json" > "$OUT/rk4.log" 2>&1
   echo "rk4 rc=$?"; grep -v -i warn "$OUT/rk4.log" | tail -8
   # The MPC step (controller + plant), one cold process per compile, alternating.
   for s in unrolled rolled unrolled rolled; do
-    timeout 120 python3 -m benchmarks.compile_probe mpc-step --task cartpole --rk4-stages $s \
+    timeout 120 python3 -m benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages $s \
       2>&1 | grep -v -i warn | tail -1
   done
   ;;
 boxqp)
   # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the
   # backward pass (ab_lqr; the .ab/ copies come from `prepare`).
-  timeout "${2:-90}" python3 -m benchmarks.ab_lqr \
+  timeout "${2:-90}" python3 -m benchmarks.probes.ab_lqr \
     --revs .ab/lqr_while.py,.ab/lqr_unroll2.py,.ab/lqr_unroll8.py --repeats 20 --rounds 5 \
     --out "$OUT/ab_boxqp_gpu.json" > "$OUT/boxqp.log" 2>&1
   echo "boxqp rc=$?"; grep -v -i warn "$OUT/boxqp.log" | tail -8
   ;;
 *)
-  echo "usage: bash benchmarks/gpu_run.sh prepare|perf|push|reuse|flags|trace|rk4|boxqp [...]" >&2
+  echo "usage: bash benchmarks/probes/gpu_run.sh prepare|perf|push|reuse|flags|trace|rk4|boxqp [...]" >&2
   exit 2
   ;;
 esac

@@ -1,6 +1,6 @@
 """Where the straight arm of ``obstacle_avoidance`` meets its obstacles (C MuJoCo).
 
-    python -m benchmarks.obstacle_course [--step 0.01]
+    python -m benchmarks.probes.obstacle_course [--step 0.01]
 
 Sweeps the first joint from the start (0) to the goal (9.72 rad) with the other two
 joints straight (q2 = q3 = 0) and prints, per obstacle, the intervals of q1 in which an
@@ -45,7 +45,9 @@ def touching_intervals(step: float = 0.01) -> dict[str, list[tuple[float, float]
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.obstacle_course", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.probes.obstacle_course", description=__doc__
+    )
     p.add_argument("--step", type=float, default=0.01, help="q1 grid step (rad)")
     a = p.parse_args(argv)
     if not a.step > 0:

@@ -1,6 +1,6 @@
 """Before/after timing of ``into_jax/lqr.py`` revisions in one process.
 
-    python -m benchmarks.ab_lqr --revs 4f84b4e,438b267,worktree --repeats 20 --rounds 5
+    python -m benchmarks.probes.ab_lqr --revs 4f84b4e,438b267,worktree --repeats 20 --rounds 5
 
 Each revision's ``into_jax/lqr.py`` (``git show REV:into_jax/lqr.py``; ``worktree``:
 the file on disk) is loaded as its own module; the rest of the package (including
@@ -29,7 +29,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_lqr(rev: str):

@@ -1,31 +1,29 @@
-"""Where an InTO program's compile goes, and what the alternatives cost (PERF.md 16).
+"""Where an InTO program's compile goes, and what the alternatives cost (docs/PERF.md).
 
-    python -m benchmarks.compile_probe pieces --task cartpole
-    python -m benchmarks.compile_probe options --task cartpole
-    python -m benchmarks.compile_probe rk4-unroll --task cartpole
-    python -m benchmarks.compile_probe substep-scan --task cartpole
-    python -m benchmarks.compile_probe mpc-step --task cartpole --rk4-stages rolled
-    python -m benchmarks.compile_probe widths --task cartpole
+    python -m benchmarks.probes.compile_probe pieces --task cartpole
+    python -m benchmarks.probes.compile_probe options --task cartpole
+    python -m benchmarks.probes.compile_probe rk4-unroll --task cartpole
+    python -m benchmarks.probes.compile_probe substep-scan --task cartpole
+    python -m benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages rolled
+    python -m benchmarks.probes.compile_probe widths --task cartpole
 
 * ``pieces``: tracing and XLA compile of pieces alone: one physics step, a K = 1 and a
   13-wide rollout, ``jacfwd`` of one step, ``linearize`` over the horizon.
 * ``options``: the controller's step (recommended InTO) lowered once and compiled with
   each XLA option set; compile time, the median call time (all timed interleaved,
-  5 rounds x 20 calls), and the size of the
-  optimised HLO (lines, fusions).
+  5 rounds x 20 calls), and the size of the optimised HLO (lines, fusions).
 * ``rk4-unroll``: the same step with the RK4 stages unrolled (``mjx.step``, MJX's own
-  ``unroll=3``) and rolled (the task option ``rk4_stages="rolled"``, PERF.md section
-  17), compiled in one process and timed interleaved (5 rounds x 20 calls), with each
-  task's bare 3-sample rollout beside it. (Before that option existed, this mode
-  patched MJX's module to get the rolled loop.)
-* ``substep-scan``: the step with ``control_step``'s one-substep ``lax.scan`` (the code
-  before PERF.md section 16) against the direct ``mjx.step``, compiled in one process
-  and timed interleaved (5 rounds x 20 calls), with the 3-sample rollout beside it.
-
+  ``unroll=3``) and rolled (the task option ``rk4_stages="rolled"``), compiled in one
+  process and timed interleaved (5 rounds x 20 calls), with each task's bare 3-sample
+  rollout beside it.
+* ``substep-scan``: the step with a one-trip ``lax.scan`` over the substep in
+  ``control_step`` against the direct ``mjx.step`` (what ``control_step`` calls for one
+  substep), compiled in one process and timed interleaved (5 rounds x 20 calls), with
+  the 3-sample rollout beside it.
 * ``mpc-step``: one cold compile of ``make_mpc_step`` with ``--rk4-stages``, tracing
   apart from XLA, and the median of 30 calls; one process per compile.
 * ``widths``: bare rollouts of K = 1, 3 and 13 and the InTO controller step, timed
-  interleaved: what a batch costs against its width (PERF.md section 18).
+  interleaved: what a batch costs against its width.
 
 The persistent compilation cache is off in every mode, so each compile is cold.
 """
@@ -274,7 +272,9 @@ def substep_scan(task_name: str) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.compile_probe", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.probes.compile_probe", description=__doc__
+    )
     p.add_argument(
         "mode", choices=("pieces", "options", "rk4-unroll", "substep-scan", "mpc-step", "widths")
     )
