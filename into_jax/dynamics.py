@@ -15,7 +15,7 @@ For RK4 models, :func:`rolled_rk4_step` is ``mjx.step`` with the integrator's th
 later stages in a rolled loop instead of MJX's unrolled one: the same arithmetic in
 the same order (the same state to float64 rounding), but two copies of
 ``mjx.forward`` per step in the program instead of four, which is what XLA's compile
-time scales with (benchmarks/PERF.md section 17).
+time scales with (``docs/PERF.md``, "What changed and why").
 """
 
 from __future__ import annotations

@@ -12,19 +12,19 @@ leaf of the optax state shaped like ``U``), so both are warm-started. A
 non-finite gradient skips that update and sets ``info.nonfinite``; a non-finite
 plan is replaced by the previous one: NaN never reaches a control.
 
-Reverse mode and MJX's constraint solver (measured here, mujoco-mjx 3.17.0, jax
-0.10.2): ``jax.grad`` through ``mjx.step`` raises "Reverse-mode differentiation
-does not work for lax.while_loop" whenever the model has active constraints and
-``opt.iterations > 1`` (cartpole with a slider joint limit at 100 and at 4
-iterations; the finger spinner at its 4 iterations / 8 line-search steps); with
-``opt.iterations = 1`` it works (both models, ``ls_iterations`` 8 kept, finite
-gradients). Models with ``<flag constraint="disable"/>`` (our cartpole) never enter
-the solver and differentiate as they are. So, by default
-(``grad_solver_iterations=1``), the factory plans on a copy of the task whose MJX
-model has ``opt.iterations = 1`` when the model has constraints and more
-iterations; the plant (the task the driver steps) is untouched. Note that one
-solver iteration is a different physics in contact (``benchmarks/SOLVER_SETTINGS.md``:
-push-object peak speeds double): the plan is optimised on that model.
+Reverse mode and MJX's constraint solver (mujoco-mjx 3.17): ``jax.grad`` through
+``mjx.step`` raises "Reverse-mode differentiation does not work for lax.while_loop"
+whenever the model has active constraints and ``opt.iterations > 1`` (cartpole with a
+slider joint limit at 100 and at 4 iterations; the finger spinner at its 4 iterations
+/ 8 line-search steps); with ``opt.iterations = 1`` it works (both models,
+``ls_iterations`` 8 kept, finite gradients). Models with
+``<flag constraint="disable"/>`` (our cartpole) never enter the solver and
+differentiate as they are. So, by default (``grad_solver_iterations=1``), the factory
+plans on a copy of the task whose MJX model has ``opt.iterations = 1`` when the model
+has constraints and more iterations; the plant (the task the driver steps) is
+untouched. Note that one solver iteration is a different physics in contact
+(``docs/FIDELITY.md``, "The contact tasks' MJX solver settings and cones"): the plan
+is optimised on that model.
 """
 
 from __future__ import annotations

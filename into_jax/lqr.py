@@ -40,9 +40,9 @@ BOX_QP_ITERATIONS = 8
 # unrolled iterations, each a no-op once the QP is solved (the same iterates as the
 # while loop wherever it stops within n trips; n = BOX_QP_ITERATIONS: always the same).
 # "auto" (read when a program is traced): the while loop where JAX's default backend is
-# the CPU, BOX_QP_ITERATIONS unrolled elsewhere. Measured (PERF.md section 17): the
-# backward pass on one H200 10.2 ms as a while loop, 2.8 ms with 8 unrolled; on the
-# 2-core CPU 0.83 ms and 1.23 ms.
+# the CPU, BOX_QP_ITERATIONS unrolled elsewhere: on a GPU the per-trip copy costs more
+# than the masked iterations, on the CPU the early exit wins (docs/PERF.md, "What
+# changed and why").
 BOX_QP_UNROLL: int | str | None = "auto"
 
 

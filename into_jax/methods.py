@@ -149,7 +149,7 @@ def task_settings(task: Task, method: str) -> dict[str, Any]:
 
 # Presets: "paper" is the task's row of the paper's settings (:func:`task_settings`);
 # "recommended" overlays, for the methods that have one, the settings measured to work
-# beyond the paper (benchmarks/FIDELITY.md). A method without a recommendation has
+# beyond the paper (docs/FIDELITY.md). A method without a recommendation has
 # only "paper". DEFAULT_PRESET is what make_controller uses when no preset is named.
 # PAPER_VALUES holds the paper's value of every key a recommendation sets, so that the
 # settings of either preset, passed back as overrides, give the same controller.

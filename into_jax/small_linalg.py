@@ -4,8 +4,8 @@ The iLQG backward pass factorises ``nu x nu`` control Hessians (``nu`` = 1-3 in 
 paper's tasks) about ten times per time step, inside a sequential scan. Each
 ``jnp.linalg.cholesky`` / ``jax.scipy.linalg.cho_solve`` is a LAPACK (CPU) or
 cuSOLVER/cuBLAS (GPU) call whose fixed cost dwarfs the few flops of a 3 x 3
-factorisation; on one H100 the backward pass went 53 -> 14 ms when they were
-replaced by the unrolled arithmetic below. For a static size ``n <= UNROLL_MAX``
+factorisation (``docs/PERF.md``, "What changed and why", has the backward pass before
+and after the unrolled arithmetic below). For a static size ``n <= UNROLL_MAX``
 the loops here run in Python at trace time and emit only elementwise ``jnp`` ops,
 which XLA fuses; larger (or complex) matrices go to the library.
 

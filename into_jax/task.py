@@ -210,9 +210,9 @@ class Task:
         body: :func:`into_jax.dynamics.rolled_rk4_step`, MJX's state to rounding)
         or ``"unrolled"`` (``mjx.step``, MJX's own). The constructor's ``"auto"``
         resolves to ``"rolled"`` where the model allows it (RK4, no activations,
-        hinge and slide joints), else ``"unrolled"``. Rolled, a cold InTO MPC step
-        on cartpole compiles 0.70x as long on the 2-core CPU and 0.6x on one H200,
-        and runs as fast or faster (benchmarks/PERF.md section 17).
+        hinge and slide joints), else ``"unrolled"``. Rolled, a program holds half
+        the copies of ``mjx.forward``, so it compiles faster and runs as fast or
+        faster (``docs/PERF.md``, "What changed and why").
     """
 
     def __init__(
@@ -242,8 +242,8 @@ class Task:
             raise TypeError(f"mj_model: expected mujoco.MjModel, got {type(mj_model).__name__}")
         check_collision_geometry(mj_model)
         if mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and mj_model.nu:
-            # Measured here (mujoco-mjx 3.17): jacfwd through an elliptic-cone step is
-            # NaN in every entry, even out of contact; iLQG would see zeroed derivatives.
+            # In mujoco-mjx 3.17 jacfwd through an elliptic-cone step is NaN in every
+            # entry, even out of contact; iLQG would see zeroed derivatives.
             warnings.warn(
                 "mjcf: elliptic friction cones give NaN jacfwd derivatives in MJX; iLQG's "
                 'guard will zero them. Use <option cone="pyramidal"/>.',
@@ -372,8 +372,8 @@ class Task:
         The MJX step is traced once per task and dtype (a ``jax.jit`` of it, cached):
         every call site of a controller's program (rollouts, the line-search batch,
         ``jacfwd``, the plant) reuses that trace, and ``vmap``/``jvp`` transform its
-        jaxpr instead of tracing MJX again. That cut an InTO step's tracing by about
-        30 % on the CPU (PERF.md section 15), with the same results.
+        jaxpr instead of tracing MJX again: less tracing, the same results
+        (``docs/PERF.md``, "What changed and why").
         """
         return self._jitted_step(x, u)
 

@@ -174,7 +174,7 @@ def test_models_load_in_mujoco_and_mjx(results, name):
     np.testing.assert_array_equal(task.u_lower, -np.ones(task.nu))
     np.testing.assert_array_equal(task.u_upper, np.ones(task.nu))
     m = task.mj_model
-    assert m.opt.iterations >= 4, "fewer solver iterations go unstable (SOLVER_SETTINGS.md)"
+    assert m.opt.iterations >= 4, "fewer solver iterations go unstable (docs/FIDELITY.md)"
     assert name in tasks.names()
     assert tasks.default_config(name)["horizon"] == 75
 

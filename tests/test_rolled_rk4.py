@@ -1,6 +1,6 @@
 """``dynamics.rolled_rk4_step``: ``mjx.step`` of an RK4 model with the integrator's
-stages in a rolled loop (PERF.md section 17) gives MJX's state, and ``Task``'s
-``rk4_stages`` option chooses it, or refuses it where it does not apply.
+stages in a rolled loop (docs/PERF.md, "What changed and why") gives MJX's state, and
+``Task``'s ``rk4_stages`` option chooses it, or refuses it where it does not apply.
 
 Cartpole is the bundled RK4 task (hinge and slide joints, no activations).
 """

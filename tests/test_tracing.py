@@ -1,4 +1,5 @@
-"""Changes made for tracing speed (PERF.md section 16) keep the results.
+"""Changes made for tracing speed keep the results (docs/PERF.md, "What changed and why":
+batched loop carries).
 
 * ``dynamics.control_step`` calls ``mjx.step`` directly for one substep and in a
   ``lax.scan`` for several; both equal ``mjx.step`` applied ``n`` times.

@@ -24,7 +24,7 @@
      authors' file spaces the joints 0.18 / 0.18 with radii 0.03 / 0.028 / 0.028 (not
      adopted here: the push arm shares these dimensions).
      Pyramidal cones and 4 / 8 solver iterations, not the authors' elliptic cones and
-     200: see benchmarks/SOLVER_SETTINGS.md. -->
+     200: see docs/FIDELITY.md, "The contact tasks' MJX solver settings and cones". -->
 <mujoco model="obstacle_avoidance">
   <compiler angle="radian"/>
   <option timestep="0.01" gravity="0 0 0" cone="pyramidal" iterations="4" ls_iterations="8"/>

@@ -30,7 +30,7 @@
      normal, so the authors' condim 4 (torsional friction) would act on no relative
      motion; condim 3 is the same physics with fewer constraint rows. Pyramidal cones
      and 4 / 8 solver iterations, not the authors' elliptic cones and 200: see
-     benchmarks/SOLVER_SETTINGS.md. -->
+     docs/FIDELITY.md, "The contact tasks' MJX solver settings and cones". -->
 <mujoco model="push_object">
   <compiler angle="radian"/>
   <option timestep="0.01" gravity="0 0 -9.81" cone="pyramidal" iterations="4" ls_iterations="8"/>
