@@ -136,3 +136,45 @@ def test_agreement_rule_degenerate_costs_stay_finite():
         assert 0.0 <= float(m.k) <= 1.0 and float(m.beta_factor) >= 1.0
     assert float(f(jnp.full((4,), jnp.nan), jnp.asarray(1.0)).k) == 1.0
     assert float(f(jnp.array([1.0, 2.0, 3.0]), jnp.asarray(jnp.nan)).k) == 0.0
+
+
+# The ESS-targeted beta of the iLQG term -k q / (2 beta) (temperature.solve_beta).
+
+
+def _ess_np(lw):
+    w = np.exp(lw - lw.max(axis=-1, keepdims=True))
+    w /= w.sum(axis=-1, keepdims=True)
+    return 1.0 / np.sum(w**2, axis=-1)
+
+
+@pytest.mark.parametrize("target", [0.2, 0.6])
+def test_solve_beta_hits_the_target_with_constant_base(target):
+    rng = np.random.default_rng(7)
+    q = rng.lognormal(1.0, 1.0, size=(6, 64))
+    k = 0.7
+    f = jax.jit(jax.vmap(lambda q: temperature.solve_beta(q, target, k)))
+    info = f(jnp.asarray(q, jnp.float32))
+    beta = np.asarray(info.beta, np.float64)[:, None]
+    np.testing.assert_allclose(_ess_np(-k * q / (2 * beta)), target * 64, rtol=2e-2)
+    assert bool(jnp.all(info.reached))
+    # ESS increases with beta (constant base): monotone, from 1 to K.
+    betas = jnp.logspace(-4, 4, 100)
+    ess = jax.vmap(lambda b: temperature.ess_at(jnp.asarray(q[0]), 2 * b / k))(betas)
+    assert bool(jnp.all(jnp.diff(ess) >= -1e-4)) and float(ess[-1]) > 63.0
+
+
+def test_solve_beta_unreachable_target_and_k_zero():
+    q = jnp.linspace(0.0, 4.0, 16)
+    base = -jnp.linspace(0.0, 20.0, 16)  # the costs alone already give ESS < 0.5 K
+    ess_base = float(effective_sample_size(normalize(base)[0]))
+    assert ess_base < 8.0
+    info = temperature.solve_beta(q, 0.5, 1.0, base, bracket=(1e-3, 1e3))
+    assert not bool(info.reached) and float(info.beta) == pytest.approx(1e3, rel=1e-5)
+    info = temperature.solve_beta(q, 0.5, 0.0, base)  # k = 0: beta changes nothing
+    assert not bool(info.reached) and float(info.ess) == pytest.approx(ess_base, rel=1e-5)
+    with pytest.raises(ValueError, match="beta_bracket: expected 0 < lo < hi"):
+        temperature.solve_beta(q, 0.5, 1.0, bracket=(1.0, 1.0))
+    with pytest.raises(TypeError, match="beta_bracket: expected a pair"):
+        temperature.solve_beta(q, 0.5, 1.0, bracket=1.0)
+    with pytest.raises(ValueError, match=r"ess_target: must be in \(0, 1\]"):
+        temperature.solve_beta(q, 0.0, 1.0)
