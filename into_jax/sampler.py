@@ -414,9 +414,10 @@ def mixture_correction(
 
         log q - log q_mix = -log((1-s) + s C/q) = -logaddexp(log(1-s), log s + log C - log q)
 
-    evaluated for every sample, whichever component drew it (the deterministic
-    mixture, or balance heuristic: Veach and Guibas 1995; Owen and Zhou 2000, "Safe
-    and effective importance sampling", after Hesterberg's defensive mixtures, 1995).
+    evaluated for every sample, whichever component drew it: the deterministic
+    mixture, or balance heuristic (Veach and Guibas 1995; Veach 1997, ch. 9; Owen and
+    Zhou 2000, "Safe and effective importance sampling", after Hesterberg's defensive
+    mixtures, 1995).
     Since ``q_mix >= (1-s) q``, the weights are at most ``1/(1-s)`` times those
     without ``C``: samples from ``q`` keep the estimate safe where ``C`` is wrong.
     Exactly 0 where ``s = 0`` or ``proposal.valid`` is false.
@@ -519,7 +520,7 @@ def ratio_beta(
     Returns:
       ``(beta [], defined [])``.
     """
-    lo, hi = temperature_lib._check_bracket("beta_bracket", bracket)
+    lo, hi = temperature_lib.check_bracket("beta_bracket", bracket)
     kl_ratio = check_positive("kl_ratio", kl_ratio)
     if finite is None:
         finite = jnp.isfinite(cost_term) & jnp.isfinite(q)

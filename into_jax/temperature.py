@@ -89,7 +89,11 @@ def ess_at(S: jax.Array, lambda_: jax.Array, base: jax.Array | None = None) -> j
     return effective_sample_size(w)
 
 
-def _check_bracket(name: str, bracket: tuple[float, float]) -> tuple[float, float]:
+def check_bracket(name: str, bracket: tuple[float, float]) -> tuple[float, float]:
+    """A search bracket ``(lo, hi)`` with ``0 < lo < hi < inf``, as floats.
+
+    Raises ``TypeError`` (not a pair of numbers) or ``ValueError`` naming ``name``.
+    """
     try:
         lo, hi = (float(v) for v in bracket)
     except (TypeError, ValueError) as err:
@@ -140,7 +144,7 @@ def solve_temperature(
       (1) and ``reached`` is false; the caller must not use the weights.
     """
     target = check_ess_target(target)
-    lo_f, hi_f = _check_bracket("bracket", bracket)
+    lo_f, hi_f = check_bracket("bracket", bracket)
     b = jnp.zeros_like(S) if base is None else base
     finite = jnp.isfinite(S) & jnp.isfinite(b)
     n_finite = jnp.sum(finite)
@@ -239,7 +243,7 @@ def solve_beta(
       :class:`BetaInfo`.
     """
     target = check_ess_target(target)
-    lo_f, hi_f = _check_bracket("beta_bracket", bracket)
+    lo_f, hi_f = check_bracket("beta_bracket", bracket)
     b = jnp.zeros_like(q) if base is None else base
     finite = jnp.isfinite(q) & jnp.isfinite(b)
     n_finite = jnp.sum(finite)

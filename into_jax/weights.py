@@ -5,7 +5,7 @@ r"""Normalising importance weights (a leaf: imports nothing of the package).
 
 Conditioning. The weights depend on the costs only through ``S_i - min_j S_j``, so
 that is what :func:`cost_differences` returns. On a large cost scale the totals
-``S_i`` themselves are too coarse in float32 (spacing ``2^-23 |S|``: 1024 at
+``S_i`` themselves are too coarse in float32 (spacing about ``2^-23 |S|``: 1024 at
 ``S = 1e10``), and a difference smaller than that is gone before any weight is
 computed. From per-step costs ``c_it`` (the terms whose sum over ``t`` is ``S_i``)
 it centres each step first::
