@@ -279,6 +279,14 @@ ADDED_LATER: dict[str, Any] = {
     "derivatives": "jacfwd",
     "fd_eps": 1e-3,
     "reuse_nominal": True,  # the iLQG controller's speed switch (results the same)
+    # The weights' options beyond the paper (into, mppi) and ps's iLQG candidate.
+    "temperature": "raw",
+    "beta_rule": "fixed",
+    "kl_ratio": 1.0,
+    "beta_ess_target": None,
+    "proposal_share": 0.0,
+    "polish": False,
+    "use_ilqg": False,
 }
 
 

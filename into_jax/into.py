@@ -46,6 +46,12 @@ def into(
     covariance: str = "quu",
     candidates: bool = False,
     ess_target: float | None = None,
+    temperature: str = "raw",
+    beta_rule: str = "fixed",
+    kl_ratio: float = 1.0,
+    beta_ess_target: float | None = None,
+    proposal_share: float = 0.0,
+    polish: bool = False,
     ilqg: ILQGParams | None = None,
 ) -> dict:
     """InTO: iLQG, then the KL-control step towards ``N(u_iLQG, beta Quu^-1)``.
@@ -64,6 +70,16 @@ def into(
         :func:`into_jax.sampling.sampler_controller`.
       ess_target: if set, in ``(0, 1]``: ``lambda_`` is ignored and chosen each step
         so that the weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
+      temperature: ``"raw"`` (the paper's ``lambda``) or ``"normalized"``
+        (``lambda_`` dimensionless, relative to the step's cost spread).
+      beta_rule: ``"fixed"`` (the paper), ``"ratio"`` (``beta`` per step so that the
+        iLQG term's spread is ``kl_ratio`` times the cost term's) or ``"ess"``
+        (``beta`` per step for the ESS ``beta_ess_target``).
+      kl_ratio, beta_ess_target: the targets of those rules.
+      proposal_share: the share of the noisy samples drawn from iLQG's distribution
+        ``N(u_iLQG, beta Quu^-1)`` (weights corrected for the mixture), in ``[0, 1)``.
+      polish: run iLQG from the sampler's plan and keep it where it lowers ``S``.
+      (These six are beyond the paper; :func:`into_jax.sampling.sampler_controller`.)
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
@@ -79,4 +95,10 @@ def into(
         candidates=candidates,
         ilqg=ilqg,
         ess_target=ess_target,
+        temperature=temperature,
+        beta_rule=beta_rule,
+        kl_ratio=kl_ratio,
+        beta_ess_target=beta_ess_target,
+        proposal_share=proposal_share,
+        polish=polish,
     )

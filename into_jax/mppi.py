@@ -20,6 +20,7 @@ def mppi(
     noise_sigma: Any = 0.25,
     ess_target: float | None = None,
     candidates: bool = False,
+    temperature: str = "raw",
 ) -> dict:
     """The MPPI controller: ``mppi(task, **hyperparameters)``.
 
@@ -32,6 +33,8 @@ def mppi(
         weights' ESS is this fraction of ``K`` (:mod:`into_jax.temperature`).
       candidates: beyond the paper: the first sample is the shifted previous plan
         itself (zero noise); see :func:`into_jax.sampling.sampler_controller`.
+      temperature: ``"raw"`` (``lambda_`` as given) or ``"normalized"`` (``lambda_``
+        dimensionless, relative to the step's cost spread; beyond the paper).
     """
     return dict(
         num_samples=num_samples,
@@ -41,4 +44,5 @@ def mppi(
         k=0.0,
         ess_target=ess_target,
         candidates=candidates,
+        temperature=temperature,
     )

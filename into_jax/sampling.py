@@ -65,6 +65,14 @@ class SamplerInfo(NamedTuple):
       diagnostics: :class:`~into_jax.sampler.WeightDiagnostics`: whether the weights
         were greedy (the cheapest sample won) and the spread of ``S/lambda`` against
         the spread of the KL terms.
+      decision: :class:`~into_jax.sampler.Decision`: which kind of sample carried the
+        largest weight (the previous-plan or ``u_iLQG`` candidate, a sample from ``q``
+        or from ``C``), whether the Gaussian terms moved the pick off ``argmin S``, and
+        their share of the log-weights' spread.
+      beta: the ``beta`` of the iLQG term this step (the rule's choice under
+        ``beta_rule``; with ``beta_factor``).
+      mixture_used: some samples came from ``C`` and the weights used the mixture.
+      polished: the plan is iLQG's polish of the sampler's plan (``polish=True``).
 
     ``guard`` (a property): a NaN guard fired, ``fallback`` or iLQG's ``nonfinite``.
     """
@@ -80,6 +88,10 @@ class SamplerInfo(NamedTuple):
     k: jax.Array
     beta_factor: jax.Array
     diagnostics: sampler.WeightDiagnostics
+    decision: sampler.Decision | None = None
+    beta: jax.Array | None = None
+    mixture_used: jax.Array | bool = False
+    polished: jax.Array | bool = False
 
     @property
     def guard(self) -> jax.Array:
@@ -255,6 +267,14 @@ class _Config(NamedTuple):
     candidates_on: Any
     greedy_on: Any
     ilqg_plan_on: Any
+    polish_maybe: bool
+    polish_on: Any
+    share: Any
+    share_maybe: bool
+    temperature: str
+    beta_rule: str
+    kl_ratio: Any
+    beta_ess_target: Any
     k_on: bool
     merged: bool
     static_candidates: bool
@@ -296,6 +316,25 @@ def _configure(task: Task, kw: dict) -> _Config:
     candidates_maybe, candidates_on = _flag("candidates", kw["candidates"])
     greedy_maybe, greedy_on = _flag("greedy", kw["greedy"])
     ilqg_plan_maybe, ilqg_plan_on = _flag("plan_from_ilqg", kw["plan_from_ilqg"])
+    polish_maybe, polish_on = _flag("polish", kw["polish"])
+    try:
+        share = sampler.check_share(kw["proposal_share"])
+    except (TypeError, ValueError) as err:  # named as the controller's keyword
+        raise type(err)(str(err).replace("share:", "proposal_share:", 1)) from None
+    share_maybe = is_traced(share) or share > 0
+    temperature = check_choice("temperature", kw["temperature"], sampler.TEMPERATURES)
+    beta_rule = check_choice("beta_rule", kw["beta_rule"], sampler.BETA_RULES)
+    kl_ratio = check_positive("kl_ratio", kw["kl_ratio"])
+    beta_ess_target = kw["beta_ess_target"]
+    if beta_rule == "ess":
+        if beta_ess_target is None:
+            raise ValueError("beta_ess_target: beta_rule='ess' needs a target in (0, 1]")
+        beta_ess_target = check_ess_target(beta_ess_target)
+    if beta_rule != "fixed" and ess_target is not None:
+        raise ValueError(
+            f"beta_rule: {beta_rule!r} needs a fixed lambda_ (ess_target=None): an "
+            "ESS-targeted lambda and beta would chase the same target"
+        )
     mix = {}
     if mixing == "agreement":
         mix["k_min"] = check_unit("k_min", kw["k_min"])
@@ -314,6 +353,9 @@ def _configure(task: Task, kw: dict) -> _Config:
             ("sample_around='ilqg'", around_maybe),
             ("mixing='agreement'", mixing == "agreement"),
             ("plan_from_ilqg", ilqg_plan_maybe),
+            ("polish", polish_maybe),
+            ("proposal_share > 0", share_maybe),
+            (f"beta_rule={beta_rule!r}", beta_rule != "fixed"),
         )
         if used
     ]
@@ -349,10 +391,19 @@ def _configure(task: Task, kw: dict) -> _Config:
         candidates_on=candidates_on,
         greedy_on=greedy_on,
         ilqg_plan_on=ilqg_plan_on,
+        polish_maybe=polish_maybe,
+        polish_on=polish_on,
+        share=share,
+        share_maybe=share_maybe,
+        temperature=temperature,
+        beta_rule=beta_rule,
+        kl_ratio=kl_ratio,
+        beta_ess_target=beta_ess_target,
         k_on=k_on,
         # Samples around the previous plan do not depend on iLQG: they join its line
         # search in one batched rollout (one sequential pass over the horizon, not two).
-        merged=kw["merge_rollouts"] and ilqg_maybe and not around_maybe,
+        # Samples from C (proposal_share > 0) depend on iLQG too.
+        merged=kw["merge_rollouts"] and ilqg_maybe and not around_maybe and not share_maybe,
         # Static candidates with a static iLQG take their trajectories from iLQG itself
         # (no rollout); otherwise every slot is rolled out and the candidates' rows are
         # replaced where they are used.
@@ -420,7 +471,49 @@ def _candidate_trajectories(cfg: _Config, trajs, result):
     return trajs
 
 
-def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merged):
+class _Draw(NamedTuple):
+    """How the ``K`` slots of one step are filled (every field may be traced).
+
+    ``kinds [K]`` (``sampler.KIND_*``), the mixture share ``share`` the weights use
+    (``num_c / num_noisy``), and the proposal ``C`` (``None`` without iLQG)."""
+
+    kinds: jax.Array
+    share: Any
+    proposal: sampler.ILQGProposal | None
+
+
+def _draw_plan(cfg: _Config, stage: _ILQGStage, beta) -> _Draw:
+    """Which slots are candidates, samples from ``q`` and samples from ``C``.
+
+    Slot 0 is the previous-plan candidate and slot 1 the ``u_iLQG`` candidate where
+    enabled; of the other active slots, the last ``num_c = floor(s * num_noisy)``
+    (fewer than all) come from ``C`` (:func:`sampler.split_mixture`'s rule) where
+    ``C`` is valid; the rest from ``q``."""
+    K = cfg.num_samples
+    n_active = K if cfg.num_active is None else cfg.num_active
+    cand = cfg.candidates_on if cfg.candidates_maybe else False
+    ilqg_cand = _and(cand, cfg.ilqg_on) if cfg.ilqg_maybe else False
+    slots = jnp.arange(K)
+    kinds = jnp.full((K,), sampler.KIND_Q, jnp.int32)
+    share, proposal = 0.0, None
+    if cfg.share_maybe:
+        result = stage.result
+        proposal = sampler.ilqg_proposal(result.U, stage.hessian_c, beta)
+        n_noisy = n_active - jnp.asarray(cand, jnp.int32) - jnp.asarray(ilqg_cand, jnp.int32)
+        num_c = jnp.floor(jnp.asarray(cfg.share, jnp.float32) * n_noisy + 1e-6).astype(jnp.int32)
+        num_c = jnp.clip(num_c, 0, n_noisy - 1)
+        num_c = jnp.where(proposal.valid & jnp.asarray(cfg.ilqg_on), num_c, 0)
+        from_c = (slots >= n_active - num_c) & (slots < n_active)
+        kinds = jnp.where(from_c, sampler.KIND_C, kinds)
+        share = num_c / jnp.maximum(n_noisy, 1)
+    if cand is not False:
+        kinds = kinds.at[0].set(jnp.where(jnp.asarray(cand), sampler.KIND_PREVIOUS, kinds[0]))
+    if ilqg_cand is not False:
+        kinds = kinds.at[1].set(jnp.where(jnp.asarray(ilqg_cand), sampler.KIND_ILQG, kinds[1]))
+    return _Draw(kinds=kinds, share=share, proposal=proposal)
+
+
+def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merged, draw: _Draw):
     """The samples ``V [K, T, nu]``, their sampling mean and their trajectories."""
     result = stage.result
     U_ilqg = None if result is None else result.U
@@ -437,6 +530,14 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
     else:
         U_m = _select(_and(cfg.around_on, cfg.ilqg_on), U_ilqg, U_prev)
     V = sampler.sample_controls(key, U_m, cfg.noise, cfg.num_samples, task)
+    if draw.proposal is not None:
+        # The C slots take C's draws in order (the first C slot its first draw).
+        K = cfg.num_samples
+        from_c = draw.kinds == sampler.KIND_C
+        first = jnp.argmax(from_c)
+        V_c = sampler.sample_ilqg(jax.random.fold_in(key, 1), draw.proposal, K)
+        V_c = task.clip_controls(V_c.astype(V.dtype))[jnp.clip(jnp.arange(K) - first, 0, K - 1)]
+        V = jnp.where(from_c[:, None, None], V_c, V)
     V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
     trajs = rollout_batch(task, x, V)
     if cfg.around_on is not True and cfg.around_maybe and cfg.merge_rollouts:
@@ -446,25 +547,32 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
     return V, U_m, trajs
 
 
-def _greedy(out: sampler.SampleStep, V: jax.Array) -> sampler.SampleStep:
+def _greedy(out: sampler.SampleStep, V: jax.Array, kinds: jax.Array) -> sampler.SampleStep:
     """Predictive sampling's pick: all weight on the finite sample of least cost."""
-    S = out.costs
-    finite = jnp.isfinite(S) & jnp.isfinite(out.log_weights)
-    j = jnp.argmin(jnp.where(finite, S, jnp.inf))
-    w = jax.nn.one_hot(j, S.shape[0], dtype=out.weights.dtype)
+    j = out.decision.cheapest
+    finite = jnp.isfinite(out.costs) & jnp.isfinite(out.log_weights)
+    w = jax.nn.one_hot(j, V.shape[0], dtype=out.weights.dtype)
     valid = jnp.any(finite) & jnp.all(jnp.isfinite(V[j]))
-    d = out.diagnostics._replace(greedy=jnp.ones((), bool), max_weight=jnp.ones_like(out.ess))
-    return out._replace(U=V[j], weights=w, ess=jnp.ones_like(out.ess), valid=valid, diagnostics=d)
+    one = jnp.ones_like(out.ess)
+    d = out.diagnostics._replace(greedy=jnp.ones((), bool), max_weight=one)
+    decision = out.decision._replace(
+        winner=j, winner_kind=kinds[j], pick_changed=jnp.zeros((), bool), ess=one
+    )
+    return out._replace(U=V[j], weights=w, ess=one, valid=valid, diagnostics=d, decision=decision)
 
 
-def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs):
-    """The importance weights of the samples and their mean (:func:`sampler.weigh`)."""
+def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs, draw: _Draw):
+    """The importance weights of the samples and their mean (:func:`sampler.weigh`),
+    from per-step costs (well conditioned on any cost scale)."""
     dtype = V.dtype
     one = jnp.ones((), dtype)
     S = trajs.inference_cost
+    S_steps = sampler.per_step_costs(trajs.running_costs, trajs.contact_costs, trajs.terminal_cost)
     K = cfg.num_samples
     if cfg.num_active is not None:  # padding rows of a batch of variants weigh nothing
-        S = jnp.where(jnp.arange(K) < cfg.num_active, S, jnp.inf)
+        active = jnp.arange(K) < cfg.num_active
+        S = jnp.where(active, S, jnp.inf)
+        S_steps = jnp.where(active[:, None], S_steps, jnp.inf)
     result = stage.result
     k_eff = _select(_and(stage.valid_c, cfg.ilqg_on), cfg.k, 0.0) if cfg.k_on else 0.0
     u_c = result.U if cfg.k_on else None
@@ -474,13 +582,36 @@ def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs):
         k_eff = jnp.where(stage.valid_c, mix.k, 0.0)
         beta_factor = mix.beta_factor
     beta_eff = cfg.beta * one * beta_factor
-    precision_c = None if u_c is None else stage.hessian_c / beta_eff
-    out = sampler.weigh(S, V, U_m, cfg.noise, cfg.lambda_, k_eff, u_c, precision_c, cfg.ess_target)
+    # Where iLQG's Hessian is unusable k is 0; zeros keep 0 * its term finite.
+    hessian_c = None
+    if u_c is not None:
+        hessian_c = jnp.where(jnp.isfinite(stage.hessian_c), stage.hessian_c, 0.0)
+    out = sampler.weigh(
+        S_steps,
+        V,
+        U_m,
+        cfg.noise,
+        cfg.lambda_,
+        k_eff,
+        u_c,
+        None,
+        cfg.ess_target,
+        temperature=cfg.temperature,
+        hessian_c=hessian_c,
+        beta=None if u_c is None else beta_eff,
+        beta_rule=cfg.beta_rule,
+        kl_ratio=cfg.kl_ratio,
+        beta_ess_target=cfg.beta_ess_target,
+        proposal=draw.proposal,
+        share=draw.share,
+        kinds=draw.kinds,
+    )
     if cfg.num_active is not None:
         out = out._replace(num_excluded=out.num_excluded - (K - cfg.num_active))
     if cfg.greedy_on is not False:
-        out = _select(cfg.greedy_on, _greedy(out, V), out)
-    return out, k_eff, beta_eff, beta_factor
+        out = _select(cfg.greedy_on, _greedy(out, V, draw.kinds), out)
+    beta_used = beta_eff if u_c is None or cfg.beta_rule == "fixed" else out.beta
+    return out, k_eff, beta_used, beta_factor
 
 
 def _plan_stage(cfg: _Config, stage: _ILQGStage, out: sampler.SampleStep, U_prev):
@@ -508,6 +639,19 @@ def _prediction(stage: _ILQGStage, out: sampler.SampleStep, trajs, plan):
     return ilqg_lib.predict(traj, plan)
 
 
+def _polish(task, cfg: _Config, x, plan, prediction):
+    """iLQG from the sampler's plan (``polish=True``): its result replaces the plan
+    where it lowers the inference cost ``S`` (iLQG's line search judges the smooth
+    cost only). Returns the plan, whether it was polished, and its prediction."""
+    r = ilqg_lib.solve(task, x, plan, cfg.params)
+    better = r.trajectory.inference_cost < r.nominal.inference_cost
+    use = _and(cfg.polish_on, better & jnp.all(jnp.isfinite(r.U)))
+    plan = _select(use, r.U, plan)
+    if prediction is not None:
+        prediction = _select(use, ilqg_lib.predict(r.trajectory, r.U), prediction)
+    return plan, use, prediction
+
+
 def sampler_controller(
     task: Task,
     *,
@@ -523,6 +667,12 @@ def sampler_controller(
     greedy: bool = False,
     plan_from_ilqg: bool = False,
     num_active: int | None = None,
+    temperature: str = "raw",
+    beta_rule: str = "fixed",
+    kl_ratio: float = 1.0,
+    beta_ess_target: float | None = None,
+    proposal_share: float = 0.0,
+    polish: bool = False,
     ilqg: ilqg_lib.ILQGParams | None = None,
     ilqg_kwargs: dict | None = None,
     ess_target: float | None = None,
@@ -556,8 +706,27 @@ def sampler_controller(
     the first ``n`` of a draw of ``K`` are a draw of ``n`` (JAX's partitionable
     threefry), so a padded controller weighs the same samples as an unpadded one.
 
+    Beyond the paper (issue: weights that decide on every cost scale):
+
+    * ``temperature``: ``"raw"`` (the paper: ``-(S - min S)/lambda``) or
+      ``"normalized"`` (``lambda_`` is then dimensionless: ``-(S - min S) /
+      (lambda_ (max S - min S))``, :func:`sampler.cost_term`). The costs enter per
+      step (:func:`sampler.per_step_costs`), so the Gaussian terms survive float32 on
+      any cost scale.
+    * ``beta_rule``: ``"fixed"`` (the paper), ``"ratio"`` (per step, the ``beta`` at
+      which the iLQG term's spread is ``kl_ratio`` times the cost term's,
+      :func:`sampler.ratio_beta`) or ``"ess"`` (the ``beta`` whose weights have ESS
+      ``beta_ess_target``, :func:`into_jax.temperature.solve_beta`); ``beta`` is the
+      fallback where the rule is undefined.
+    * ``proposal_share`` in ``[0, 1)``: that share of the noisy samples is drawn from
+      iLQG's distribution ``C = N(u_iLQG, beta Quu^-1)`` itself (narrow where iLQG is
+      confident), and every sample is weighted against the mixture ``(1-s) q + s C``
+      (defensive importance sampling, :func:`sampler.mixture_correction`).
+    * ``polish=True``: iLQG from the sampler's plan, kept where it lowers ``S``.
+
     Traced settings: ``lambda_``, ``beta``, ``k``, a scalar ``noise_sigma`` and
-    ``num_active`` may be traced arrays, and ``use_ilqg``, ``sample_around``,
+    ``num_active``, ``kl_ratio``, ``proposal_share`` may be traced arrays, and
+    ``use_ilqg``, ``polish``, ``sample_around``,
     ``candidates``, ``covariance``, ``greedy``, ``plan_from_ilqg`` traced booleans
     (``True``: with iLQG; around ``u_iLQG``; with the candidates; ``"schur"``; ...).
     Build the controller inside the jitted function: one compiled program then serves
@@ -588,16 +757,20 @@ def sampler_controller(
                 V_merged = _insert_candidates(task, cfg, V_merged, U_prev, None)
             extra = V_merged[2:] if cfg.static_candidates else V_merged
         stage = _ilqg_stage(task, cfg, state, x, U_prev, extra)
-        V, U_m, trajs = _samples_stage(task, cfg, x, key, U_prev, stage, V_merged)
+        draw = _draw_plan(cfg, stage, cfg.beta)
+        V, U_m, trajs = _samples_stage(task, cfg, x, key, U_prev, stage, V_merged, draw)
         # Sample i's trajectory is trajs[i], whichever way (merged, candidates) it came.
         chex.assert_shape(V, (cfg.num_samples, task.horizon, task.nu))
         chex.assert_shape(trajs.U, V.shape)
         chex.assert_shape(trajs.X, (cfg.num_samples, task.horizon + 1, task.nx))
-        out, k_eff, beta_eff, beta_factor = _weights_stage(task, cfg, stage, V, U_m, trajs)
+        out, k_eff, beta_eff, beta_factor = _weights_stage(task, cfg, stage, V, U_m, trajs, draw)
         plan, fallback = _plan_stage(cfg, stage, out, U_prev)
         prediction = None
         if state.prediction is not None and cfg.ilqg_maybe:
             prediction = _prediction(stage, out, trajs, plan)
+        polished = False
+        if cfg.polish_maybe:
+            plan, polished, prediction = _polish(task, cfg, x, plan, prediction)
         dtype = x.dtype
         ess, diagnostics = out.ess, out.diagnostics
         if cfg.ilqg_plan_on is not False:  # the iLQG variant reports no weights
@@ -618,6 +791,10 @@ def sampler_controller(
             k=jnp.asarray(k_eff, dtype),
             beta_factor=beta_factor,
             diagnostics=diagnostics,
+            decision=out.decision,
+            beta=jnp.asarray(beta_eff, dtype),
+            mixture_used=out.mixture_used,
+            polished=jnp.asarray(polished, bool),
         )
         return StepSamples(
             x=x,
@@ -680,8 +857,8 @@ def sampler_method(form: Callable[..., dict]) -> Callable[..., Controller]:
 # The settings of sampler_controller that a batch of variants can trace (one compiled
 # program for every value), with the form each takes as a traced input.
 _BOOL_CHOICES = {"sample_around": ("previous", "ilqg"), "covariance": ("quu", "schur")}
-_BOOL_SWITCHES = ("use_ilqg", "candidates", "greedy", "plan_from_ilqg")
-_NUMBERS = ("lambda_", "beta", "k", "noise_sigma", "ess_target")
+_BOOL_SWITCHES = ("use_ilqg", "candidates", "greedy", "plan_from_ilqg", "polish")
+_NUMBERS = ("lambda_", "beta", "k", "noise_sigma", "ess_target", "kl_ratio", "proposal_share")
 TRACEABLE = (*_NUMBERS, "num_active", *_BOOL_SWITCHES, *_BOOL_CHOICES)
 
 
