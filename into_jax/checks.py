@@ -5,6 +5,11 @@ Each check returns the value as the type it was checked as, and raises ``TypeErr
 argument's name and states the allowed range. A traced value (a hyperparameter
 passed into ``jit``/``vmap``) passes unchecked where the check says so: its range is
 checked where the same setting is built outside ``jit``.
+
+A number is checked, never parsed: ``int``, ``float``, a NumPy integer or floating
+scalar, or a 0-d numeric array (NumPy or a concrete JAX array) passes
+(:func:`check_number`); a string (``"0.1"``), a ``bool`` and anything else is a
+``TypeError``.
 """
 
 from __future__ import annotations
@@ -24,6 +29,48 @@ def is_traced(value: Any) -> bool:
     return isinstance(value, jax.core.Tracer)
 
 
+def check_number(name: str, value: Any, expected: str = "a number") -> float:
+    """A real number as a float (not a string, not a bool); a traced value passes as is.
+
+    Args:
+      name: the argument's name, first in the message.
+      value: ``int``, ``float``, a NumPy integer/floating scalar or a 0-d array of an
+        integer or floating dtype.
+      expected: what the message says was expected (e.g. ``"a positive number"``).
+
+    Raises:
+      TypeError: ``value`` is of another kind (a string is never converted).
+
+    Examples:
+      >>> import numpy as np
+      >>> from into_jax.checks import check_number
+      >>> check_number("k", np.float32(0.5)), check_number("k", 2)
+      (0.5, 2.0)
+      >>> check_number("lambda_", "0.1")
+      Traceback (most recent call last):
+      ...
+      TypeError: lambda_: expected a number, got the string '0.1' (strings are not converted)
+      >>> check_number("lambda_", True)
+      Traceback (most recent call last):
+      ...
+      TypeError: lambda_: expected a number, got True (a bool)
+    """
+    if is_traced(value):
+        return value
+    if isinstance(value, (str, bytes)):
+        raise TypeError(
+            f"{name}: expected {expected}, got the string {value!r} (strings are not converted)"
+        )
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected {expected}, got {value!r} (a bool)")
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    dtype, ndim = getattr(value, "dtype", None), getattr(value, "ndim", None)
+    if ndim == 0 and dtype is not None and np.dtype(dtype).kind in "iuf":
+        return float(value)
+    raise TypeError(f"{name}: expected {expected}, got {value!r:.80}")
+
+
 def check_positive(name: str, value: Any) -> float:
     """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is.
 
@@ -38,14 +85,11 @@ def check_positive(name: str, value: Any) -> float:
       >>> check_positive("lambda_", "big")
       Traceback (most recent call last):
       ...
-      TypeError: lambda_: expected a positive number, got 'big'
+      TypeError: lambda_: expected a positive number, got the string 'big' (strings are not...
     """
     if is_traced(value):
         return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{name}: expected a positive number, got {value!r}") from err
+    v = check_number(name, value, "a positive number")
     if not v > 0 or v != v or v == float("inf"):
         raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
     return v
@@ -99,10 +143,7 @@ def check_unit(name: str, value: Any) -> float:
     """
     if is_traced(value):
         return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{name}: expected a number in [0, 1], got {value!r}") from err
+    v = check_number(name, value, "a number in [0, 1]")
     if not 0.0 <= v <= 1.0:
         raise ValueError(f"{name}: must be in [0, 1], got {value!r}")
     return v
@@ -115,10 +156,7 @@ def check_ess_target(value: Any) -> float:
     """
     if is_traced(value):
         return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"ess_target: expected a number in (0, 1], got {value!r}") from err
+    v = check_number("ess_target", value, "a number in (0, 1]")
     if not 0.0 < v <= 1.0:
         raise ValueError(f"ess_target: must be in (0, 1] (a fraction of K), got {value!r}")
     return v

@@ -20,8 +20,11 @@ optax).
 from __future__ import annotations
 
 import inspect
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
+
+import numpy as np
 
 from into_jax.adaptive import into_adaptive
 from into_jax.cem import cem
@@ -142,6 +145,7 @@ def task_settings(task: Task, method: str) -> dict[str, Any]:
     factory's own defaults). A fresh dict.
     """
     _check_method(method)
+    _check_task(task)
     if method in task.defaults:
         return dict(task.defaults[method])
     return dict(SETTINGS.get((task.name, method), {}))
@@ -188,6 +192,8 @@ def presets(method: str) -> tuple[str, ...]:
 
 
 def _check_method(method: str) -> None:
+    if not isinstance(method, str):
+        raise TypeError(f"method: expected a method name (str), got {type(method).__name__}")
     if method not in METHODS:
         raise ValueError(f"method: unknown method {method!r}; known: {', '.join(METHODS)}")
 
@@ -253,11 +259,97 @@ def make_controller(
       ...
       TypeError: mppi: unexpected hyperparameter 'lamda'; valid: ...
     """
-    params = hyperparameters(method, task, preset, **overrides)  # validates the name first
+    params = hyperparameters(method, task, preset, **overrides)  # checks method and task first
     return METHODS[method](task, **factory_arguments(method, params))
 
 
+def _check_task(task: Any) -> None:
+    if not isinstance(task, Task):
+        raise TypeError(
+            "task: expected an into_jax.Task (from into_jax.make_task or tasks.get), got "
+            f"{type(task).__name__}"
+        )
+
+
 _ILQG = "ilqg"  # the factories' parameter for iLQG's settings, ILQGParams
+_EMPTY = inspect.Parameter.empty
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*")
+
+
+def _annotation_text(annotation: Any) -> str:
+    """An annotation as text (``"float | None"``): the factories' modules postpone them."""
+    if annotation is _EMPTY:
+        return ""
+    if isinstance(annotation, str):
+        return annotation
+    return getattr(annotation, "__forward_arg__", None) or getattr(
+        annotation, "__name__", str(annotation)
+    )
+
+
+def _declared(method: str) -> dict[str, tuple[str, Any]]:
+    """``{key: (annotation text, default)}`` of ``method``'s flat keys (:func:`valid_keys`)."""
+    out = {
+        n: (_annotation_text(p.annotation), p.default)
+        for n, p in inspect.signature(METHODS[method]).parameters.items()
+        if p.kind is p.KEYWORD_ONLY and n != _ILQG
+    }
+    for field in ILQGParams._fields:
+        if field not in out:
+            annotation = ILQGParams.__annotations__.get(field, _EMPTY)
+            out[field] = (_annotation_text(annotation), ILQGParams._field_defaults.get(field))
+    return out
+
+
+def _loose_item(value: Any) -> Any:
+    """The first string or bool in ``value`` (itself, or inside lists, tuples and NumPy
+    arrays; not inside NamedTuples such as ``ILQGParams``), else ``None``."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        return value
+    if type(value) in (list, tuple):
+        for item in value:
+            found = _loose_item(item)
+            if found is not None:
+                return found
+    if isinstance(value, np.ndarray) and value.dtype.kind in "USb":
+        return value.flat[0] if value.size else value
+    return None
+
+
+def _check_value_types(method: str, params: Mapping[str, Any]) -> None:
+    """Refuses a string or a bool where ``method``'s factory declares neither.
+
+    A value is checked, never converted: numbers are not parsed from strings
+    (``lambda_="0.1"``) and ``True`` is not the number 1. Per key, the factory's
+    annotation and default decide (for the flat iLQG keys, ``ILQGParams``' fields): a
+    string may appear only where the annotation names ``str`` or the default is a
+    string, a bool only where it names ``bool`` or the default is a bool; a key
+    annotated ``Any`` (or not at all) without a default takes anything. Strings and
+    bools are looked for in the value itself and in its lists, tuples and arrays
+    (``noise_sigma=["0.1"]``). Ranges stay the factories' checks.
+
+    Raises:
+      TypeError: naming the key, what it takes and the value.
+    """
+    declared = _declared(method)
+    for key, value in params.items():
+        if key not in declared:
+            continue  # an unknown key is factory_arguments' error
+        annotation, default = declared[key]
+        found = _loose_item(value)
+        if found is None:
+            continue
+        words = set(_WORD.findall(annotation))
+        free = (not words or "Any" in words) and (default is None or default is _EMPTY)
+        expected = "numbers" if not words or "Any" in words else annotation
+        got = f"{value!r:.80}" if found is value else f"{value!r:.80}, which holds {found!r}"
+        if isinstance(found, (str, bytes, np.str_, np.bytes_)):
+            if not (free or "str" in words or isinstance(default, str)):
+                raise TypeError(
+                    f"{key}: expected {expected}, got {got} (a string: strings are not converted)"
+                )
+        elif not (free or "bool" in words or isinstance(default, bool)):
+            raise TypeError(f"{key}: expected {expected}, got {got} (a bool)")
 
 
 def _takes_ilqg_config(method: str) -> bool:
@@ -310,6 +402,7 @@ def factory_arguments(method: str, params: Mapping[str, Any]) -> dict[str, Any]:
         raise TypeError(
             f"{method}: unexpected hyperparameter {unknown[0]!r}; valid: {', '.join(valid)}"
         )
+    _check_value_types(method, params)
     out = dict(params)
     if routed:
         flat = {k: out.pop(k) for k in ILQGParams._fields if k in out}

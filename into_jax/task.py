@@ -162,6 +162,43 @@ def _check_scalar_fn(fn: Callable, name: str, *args: jax.ShapeDtypeStruct) -> No
         raise ValueError(f"{name}: must return a float scalar, returned dtype {out.dtype}")
 
 
+def _check_bool_fn(fn: Callable, name: str, example: str, *args: jax.ShapeDtypeStruct) -> None:
+    """``fn(*args)`` must trace (with ``jax.eval_shape``) to a scalar bool."""
+    if not callable(fn):
+        raise TypeError(f"{name}: expected a callable, got {type(fn).__name__}")
+    shapes = ", ".join(str(a.shape) for a in args)
+    try:
+        out = jax.eval_shape(fn, *args)
+    except Exception as err:  # noqa: BLE001 - name the function and the cause
+        cause = (str(err).strip().splitlines() or [""])[0]
+        raise ValueError(
+            f"{name}: failed when traced with arrays of shapes {shapes} ({type(err).__name__}: "
+            f"{cause}); write it with jnp operations, e.g. {example} (no Python if, and, or "
+            "on arrays)"
+        ) from err
+    if not isinstance(out, jax.ShapeDtypeStruct) or out.shape != ():
+        shape = getattr(out, "shape", type(out).__name__)
+        raise ValueError(f"{name}: must return a scalar bool, returned shape {shape}")
+    if out.dtype != jnp.bool_:
+        raise ValueError(
+            f"{name}: must return a bool scalar (e.g. {example}), returned dtype {out.dtype}"
+        )
+
+
+def _numbers(value: Any, arg: str, expected: str) -> np.ndarray:
+    """``value`` as a float64 array; ``TypeError`` naming ``arg`` unless it holds numbers
+    only (ints or floats: no strings, bools or objects, which NumPy would convert)."""
+    if isinstance(value, jax.core.Tracer):
+        raise TypeError(f"{arg}: expected {expected}, got a traced array (build tasks outside jit)")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{arg}: expected {expected}, got {value!r:.120}") from err
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{arg}: expected {expected}, got {value!r:.120} (dtype {arr.dtype})")
+    return arr.astype(np.float64)
+
+
 def _resolve_rk4_stages(rk4_stages: Any, mj_model: mujoco.MjModel) -> str:
     """``"rolled"`` or ``"unrolled"`` for the ``rk4_stages`` argument (see :class:`Task`)."""
     choices = ("auto", "rolled", "unrolled")
@@ -288,10 +325,7 @@ class Task:
 
         self.x0 = self._vector(x0, "x0")
         self.goal = None if goal is None else self._vector(goal, "goal")
-        try:
-            noise = np.asarray(init_noise, np.float64)
-        except (TypeError, ValueError) as err:
-            raise TypeError(f"init_noise: expected a number or [nx] numbers: {err}") from err
+        noise = _numbers(init_noise, "init_noise", f"a number or [{self.nx}] numbers")
         if noise.ndim > 1 or noise.size not in (1, self.nx):
             raise ValueError(
                 f"init_noise: expected a number or shape ({self.nx},), got {noise.shape}"
@@ -325,10 +359,14 @@ class Task:
         self._check_functions()
 
     def _vector(self, value: Any, arg: str) -> jax.Array:
-        arr = jnp.asarray(value, jnp.float32)
+        arr = _numbers(value, arg, f"[{self.nx}] numbers (nq+nv+na)")
         if arr.shape != (self.nx,):
             raise ValueError(f"{arg}: expected shape ({self.nx},) = nq+nv+na, got {arr.shape}")
-        return arr
+        with np.errstate(over="ignore"):  # a value beyond float32 becomes inf: refused
+            arr = arr.astype(np.float32)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{arg}: must be finite (in float32), got {value!r:.120}")
+        return jnp.asarray(arr)
 
     def _check_functions(self) -> None:
         x = jax.ShapeDtypeStruct((self.nx,), jnp.float32)
@@ -347,17 +385,9 @@ class Task:
         _check_scalar_fn(
             self.contact_cost, "contact_cost", x, jax.ShapeDtypeStruct(feats.shape, feats.dtype)
         )
-        out = jax.eval_shape(self.success, x)
-        if out.shape != ():
-            raise ValueError(f"success: must return a scalar bool, returned shape {out.shape}")
-        if out.dtype != jnp.bool_:
-            raise ValueError(
-                f"success: must return a bool scalar (e.g. jnp.abs(x[0]) < 0.1), returned "
-                f"dtype {out.dtype}"
-            )
-        out = jax.eval_shape(self.failure, x, jax.ShapeDtypeStruct(feats.shape, feats.dtype))
-        if out.shape != ():
-            raise ValueError(f"failure: must return a scalar bool, returned shape {out.shape}")
+        f = jax.ShapeDtypeStruct(feats.shape, feats.dtype)
+        _check_bool_fn(self.success, "success", "jnp.abs(x[0]) < 0.1", x)
+        _check_bool_fn(self.failure, "failure", "features[0] < 0.0", x, f)
 
     # Dynamics -----------------------------------------------------------------
     def _physics_step(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
