@@ -77,15 +77,31 @@ episodes of one pair run inside XLA with no progress in between, and a full-leng
 pair on a CPU can take about 40 minutes: keep M above the longest pair.
 
 Concurrency and interruption. ``run`` (``quick``, ``ablate``) locks ``DIR`` for the
-whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid)
-before it builds any task: a second run into the same folder exits with status 2
-and "DIR is in use by pid N". Temporary files carry the writer's pid and a random
-suffix (``NAME.<pid>.<hex>.tmp``); a run's start removes only those whose process is
-gone. A corrupt ``manifest.json`` is kept beside the new one as
-``manifest.json.corrupt-<time>`` (with a message), never dropped silently.
-Ctrl-C (SIGINT) during an XLA compile takes effect only when the compile returns
-(often tens of seconds on a CPU): Python handles the signal between bytecodes, and
-the compile is one call into XLA. Finished pairs are on disk; ``--resume`` continues.
+whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid): a
+second run into the same folder exits with status 2 and "DIR is in use by pid N",
+before it builds any task. A run creates ``DIR`` and its lock file only once every
+check has passed (:class:`benchmarks.store.FolderLock`), so a refused run leaves no
+folder behind. Temporary files carry the writer's pid and a random suffix
+(``NAME.<pid>.<hex>.tmp``); a run's start removes only those whose process is gone. A
+corrupt ``manifest.json`` is kept beside the new one as ``manifest.json.corrupt-<time>``
+(with a message), never dropped silently. Ctrl-C (SIGINT) exits with status 130 and one
+line naming the parts kept and the ``--resume`` command; during an XLA compile it takes
+effect only when the compile returns (often tens of seconds on a CPU): Python handles
+the signal between bytecodes, and the compile is one call into XLA.
+
+Errors and exit status. 2: a bad argument, one line from argparse, found before
+anything is created: names, values (checked, never converted: ``lambda_="0.1"`` is a
+string, refused), a key given twice, ``--episode-steps`` with ``--set
+task.episode_steps``, seeds beyond uint32, ``--out`` (empty, a file, not writable, a
+full disk, a ``parts`` that is a file), ``video --fps``/``--camera``, and a pair whose
+memory estimate (:func:`benchmarks.spec.memory_estimate`) exceeds the device's. 1: a
+failure after that (a pair that raises, a write that fails): one line on stderr saying
+what failed, which parts are kept and the ``--resume`` command; episodes whose part
+could not be written are saved in the system's temporary folder first (the line names
+the file). Any other exception also gives one line (status 1); ``INTO_BENCH_DEBUG=1``
+shows its traceback instead. 130: interrupted. Files are written atomically
+(:func:`benchmarks.store.atomic_write`) but never over a folder, device or FIFO:
+``table --out /dev/null`` writes to the device in place.
 
 Part files are named ``<task>__<label>.jsonl`` (characters outside
 ``[A-Za-z0-9._=+[]-]`` become ``_``); a name longer than 180 characters is cut and
@@ -113,6 +129,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shlex
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -129,6 +146,7 @@ from benchmarks.runner import (  # re-exported (tests and older scripts use cli.
 )
 from benchmarks.spec import (  # re-exported
     MAX_PART_STEM,
+    SEED_MAX,
     Pair,
     ablation_specs,
     dumps,
@@ -146,10 +164,14 @@ from benchmarks.spec import (  # re-exported
 )
 from benchmarks.store import (  # re-exported
     LOCK_NAME,
+    FolderError,
+    FolderLock,
     JsonlError,
     ManifestError,
     atomic_write,
+    check_out_dir,
     check_record,
+    kept_parts,
     load_manifest,
     load_results,
     lock_folder,
@@ -158,6 +180,7 @@ from benchmarks.store import (  # re-exported
     read_jsonl_numbered,
     rebuild_results,
     remove_stale_tmp,
+    special_kind,
     tmp_name,
     write_manifest,
 )
@@ -165,7 +188,11 @@ from benchmarks.store import (  # re-exported
 __all__ = [
     "LOCK_NAME",
     "MAX_PART_STEM",
+    "SEED_MAX",
     "COMMANDS",
+    "CommandFailed",
+    "FolderError",
+    "FolderLock",
     "JsonlError",
     "ManifestError",
     "Pair",
@@ -175,12 +202,15 @@ __all__ = [
     "atomic_write",
     "build",
     "build_parser",
+    "check_camera",
+    "check_out_dir",
     "check_record",
     "default_label",
     "dumps",
     "effective_hyperparameters",
     "execute",
     "fingerprint",
+    "kept_parts",
     "load_manifest",
     "load_results",
     "lock_folder",
@@ -194,13 +224,17 @@ __all__ = [
     "parse_method_spec",
     "parse_sets",
     "part_stem",
+    "positive_float",
     "positive_int",
     "read_jsonl",
     "read_jsonl_numbered",
     "rebuild_results",
     "remove_stale_tmp",
+    "resume_command",
     "run_pair",
     "safe_name",
+    "seed_int",
+    "special_kind",
     "split_methods",
     "standard_pairs",
     "tmp_name",
@@ -238,6 +272,31 @@ def nonneg_int(text: str) -> int:
     return value
 
 
+def seed_int(text: str) -> int:
+    """A seed: an integer in ``0..SEED_MAX`` (seeds become uint32 PRNG keys)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in 0..{SEED_MAX}, got {text!r}"
+        ) from None
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer in 0..{SEED_MAX} (seeds are uint32), got {value}"
+        )
+    return value
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
 def nonneg_minutes(text: str) -> float:
     try:
         value = float(text)
@@ -260,7 +319,12 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         p.add_argument("--seeds", type=positive_int, required=True, help="number of seeds N")
     else:
         p.add_argument("--seeds", type=positive_int, default=seeds_default, help="seeds N")
-    p.add_argument("--first-seed", type=nonneg_int, default=0, help="seeds are FIRST..FIRST+N-1")
+    p.add_argument(
+        "--first-seed",
+        type=seed_int,
+        default=0,
+        help=f"seeds are FIRST..FIRST+N-1, all in 0..{SEED_MAX} (uint32)",
+    )
     p.add_argument("--episode-steps", type=positive_int, help="episode budget (control steps)")
     p.add_argument(
         "--set",
@@ -269,7 +333,12 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         help="method.key=VALUE or task.key=VALUE override (repeatable; VALUE: see below)",
     )
     p.add_argument("--resume", action="store_true", help="skip (task, method) pairs done in DIR")
-    p.add_argument("--overwrite", action="store_true", help="delete earlier results in DIR")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        default=False,
+        help="delete earlier results in DIR (quick: the default, unless --resume)",
+    )
     p.add_argument(
         "--devices",
         type=positive_int,
@@ -308,9 +377,18 @@ values of --set KEY=VALUE and of method labels NAME[key=value,...] (one rule):
 examples:
   --set into.lambda_=0.2 --set into.covariance=schur --set 'task.Q=[2,2,0,0]'
   --methods 'into,into[k=0.5,covariance=schur],mppi[candidates=true]'
+  a key given twice (in one label, or in two --set) is an error; so is a string where
+  a number is expected (lambda_="0.1"): values are checked, never converted
+"""
+EXIT_EPILOG = """exit status: 0 done; 1 failed after the arguments were accepted (one line says what
+failed, what was kept and how to go on); 2 a bad argument (before anything is
+created); 130 interrupted (Ctrl-C; the finished parts are kept, --resume continues).
+INTO_BENCH_DEBUG=1 shows the traceback of an unexpected error instead of one line.
 """
 # The help formatting of the subcommands that take --set or method labels.
-_WITH_VALUES = dict(epilog=VALUES_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+_WITH_VALUES = dict(
+    epilog=VALUES_EPILOG + EXIT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -331,7 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
     # a minute to compile: a 7 s budget (iLQG swings up in 4.5-5.7 s here), no second
     # program for step timing (time per step comes from the episode batch), and a
     # fresh folder each time.
-    p.set_defaults(episode_steps=700, step_timing_calls=0, overwrite=True)
+    # (--overwrite's None: on unless --resume; the budget applies unless --episode-steps
+    # or --set task.episode_steps gives one.)
+    p.set_defaults(default_episode_steps=700, step_timing_calls=0, overwrite=None)
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR", **_WITH_VALUES)
     p.add_argument("--tasks", required=True, help="T1,T2 or all")
@@ -363,14 +443,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("video", help="render one closed-loop episode to MP4", **_WITH_VALUES)
     p.add_argument("--task", required=True)
     p.add_argument("--method", required=True)
-    p.add_argument("--seed", type=nonneg_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0, help=f"0..{SEED_MAX}")
     p.add_argument("--out", required=True, help="FILE.mp4")
     p.add_argument("--steps", type=positive_int, help="control steps (default: episode budget)")
     p.add_argument("--every", type=positive_int, default=1, help="render every n-th step")
-    p.add_argument("--fps", type=float, help="frames per second (default: real time)")
+    p.add_argument("--fps", type=positive_float, help="frames per second > 0 (default: real time)")
     p.add_argument("--width", type=positive_int, default=320)
     p.add_argument("--height", type=positive_int, default=240)
-    p.add_argument("--camera", help="camera name or id (default: free camera)")
+    p.add_argument(
+        "--camera", help="a camera of the model: name or id, -1 the free camera (default)"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -378,6 +460,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="method.key= or task.key=VALUE (see below)",
     )
     return parser
+
+
+class CommandFailed(Exception):
+    """A failure after the arguments were accepted: :func:`main` prints ``message`` as
+    one line on stderr and returns ``status`` (1, or 130 when interrupted)."""
+
+    def __init__(self, message: str, status: int = 1):
+        super().__init__(message)
+        self.status = status
+
+
+def resume_command(argv: Sequence[str]) -> str:
+    """The command line that continues the run of ``argv``: with ``--resume``, without
+    ``--overwrite``."""
+    args = [a for a in argv if a != "--overwrite"]
+    if "--resume" not in args:
+        args.append("--resume")
+    return "into-bench " + shlex.join(args)
+
+
+def _kept(out: Path, pairs: Sequence[Pair] | None) -> str:
+    """``"kept 2 of 3 finished parts in DIR/parts (a.jsonl, b.jsonl)"``, or what the
+    folder holds where the pairs are not known yet."""
+    if pairs is None or not out.is_dir():
+        return f"nothing was written to {out}" if not out.exists() else f"{out} is unchanged"
+    names = kept_parts(out, pairs)
+    shown = ", ".join(names[:4]) + (f", and {len(names) - 4} more" if len(names) > 4 else "")
+    return f"{len(names)} of {len(pairs)} parts are in {out / 'parts'}" + (
+        f" ({shown})" if names else ""
+    )
 
 
 def _prepare_run(
@@ -389,7 +501,13 @@ def _prepare_run(
     device=None,
     label: str | None = None,
 ) -> list[dict]:
-    """Locks ``--out``, builds the pairs and runs them (:func:`benchmarks.runner.execute`).
+    """Checks the arguments, builds the pairs and runs them (:func:`benchmarks.runner.execute`).
+
+    Nothing is created until every check passed: the seeds' range, ``--set`` (no key
+    twice, no clash with ``--episode-steps``), ``--out`` (:func:`check_out_dir`), a
+    lock held by another run (before any task is built), the tasks and controllers,
+    their memory estimate and the parts already in ``--out``. A failure after that
+    raises :class:`CommandFailed` naming the parts kept and the ``--resume`` command.
 
     ``device``: the first device (default ``jax.devices()[0]``); ``label``: the
     manifest's label (default ``--label``, else the backend's name).
@@ -399,33 +517,67 @@ def _prepare_run(
     import tasks as task_registry
     from into_jax import methods
 
-    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    if args.resume and args.overwrite:
+    last = args.first_seed + args.seeds - 1
+    if last > SEED_MAX:
+        parser.error(
+            f"--first-seed {args.first_seed} --seeds {args.seeds}: the last seed {last} is "
+            f"beyond {SEED_MAX}; seeds are uint32 (0..{SEED_MAX})"
+        )
+    seeds = range(args.first_seed, last + 1)
+    overwrite = (not args.resume) if args.overwrite is None else args.overwrite
+    if args.resume and overwrite:
         parser.error("--resume and --overwrite exclude each other")
     task_over, method_over = parse_sets(parser, args.set, methods.names())
     if args.episode_steps is not None:
+        if "episode_steps" in task_over:
+            parser.error(
+                "--episode-steps and --set task.episode_steps: both set the episode budget; "
+                "give one"
+            )
         task_over["episode_steps"] = args.episode_steps
-    out = make_out_dir(parser, args.out)
-    # The lock comes before any task is built (building traces MJX) and is held until
-    # the run's last record is written.
-    with lock_folder(parser, out):
-        cache_dir = _enable_cache()
-        pairs = pairs_fn(task_registry, methods, task_over, method_over)
-        opts = RunOptions(
-            out=out,
-            seeds=seeds,
-            device=device if device is not None else jax.devices()[0],
-            num_devices=args.devices,
-            resume=args.resume,
-            overwrite=args.overwrite,
-            step_timing_calls=args.step_timing_calls,
-            label=label or args.label,
-            cache_dir=cache_dir,
-            progress=not args.no_progress,
-            batch_variants=args.batch_variants,
-            watchdog_minutes=args.watchdog_minutes,
-        )
-        return runner.execute(parser, opts, pairs, argv)
+    elif getattr(args, "default_episode_steps", None) is not None:
+        task_over.setdefault("episode_steps", args.default_episode_steps)
+    out = check_out_dir(parser, args.out)
+    pairs = None
+    try:
+        # Entering takes an existing lock (another run's: exit 2 before any task is
+        # built, since building traces MJX); runner.execute creates the folder and the
+        # lock only when everything is checked, and the lock is held to the last record.
+        with FolderLock(parser, out) as lock:
+            cache_dir = _enable_cache()
+            pairs = pairs_fn(task_registry, methods, task_over, method_over)
+            opts = RunOptions(
+                out=out,
+                seeds=seeds,
+                device=device if device is not None else jax.devices()[0],
+                num_devices=args.devices,
+                resume=args.resume,
+                overwrite=overwrite,
+                step_timing_calls=args.step_timing_calls,
+                label=label or args.label,
+                cache_dir=cache_dir,
+                progress=not args.no_progress,
+                batch_variants=args.batch_variants,
+                watchdog_minutes=args.watchdog_minutes,
+            )
+            return runner.execute(parser, opts, pairs, argv, lock=lock)
+    except KeyboardInterrupt:
+        if pairs is None or not lock.acquired:
+            raise CommandFailed(f"interrupted; {_kept(out, None)}", 130) from None
+        raise CommandFailed(
+            f"interrupted; {_kept(out, pairs)}; continue with: {resume_command(argv)}", 130
+        ) from None
+    except runner.RunFailed as err:
+        hint = ""
+        if "RESOURCE_EXHAUSTED" in str(err) or "out of memory" in str(err).lower():
+            hint = " (out of memory: lower num_samples or --seeds)"
+        raise CommandFailed(
+            f"error: {err}{hint}; {_kept(out, pairs)}; continue with: {resume_command(argv)}"
+        ) from err
+    except FolderError as err:
+        raise CommandFailed(
+            f"error: {err}; {_kept(out, pairs)}; continue with: {resume_command(argv)}"
+        ) from err
 
 
 def _enable_cache() -> str:
@@ -511,33 +663,57 @@ def cmd_ablate(parser, args, argv) -> int:
     return 0
 
 
+def _check_out_file(parser, text: str, *, special: tuple[str, ...] = ()) -> Path:
+    """``--out FILE`` checked before any work: exit 2 for an empty name, a folder, a
+    parent that is a file, or an existing target that is not a regular file (other
+    than the kinds in ``special``, which are written in place)."""
+    if not text.strip():
+        parser.error("--out: empty; give a file name")
+    target = Path(text)
+    for above in target.parents:
+        if above.exists() and not above.is_dir():
+            parser.error(f"--out {text}: {above} is a file, not a folder")
+    kind = special_kind(target)
+    if kind == "a folder":
+        parser.error(f"--out {text}: is a folder; give a file name")
+    if kind is not None and kind not in special:
+        allowed = "a regular file" + "".join(f" or {k}" for k in special)
+        parser.error(f"--out {text}: is {kind} (left as it is); give {allowed}")
+    return target
+
+
 def cmd_table(parser, args, argv) -> int:
     from benchmarks import report
 
+    # A folder is known by its resolved path: "base", "base/" and "./base" are one.
+    folders: dict[Path, str] = {}
+    for folder in args.dir:
+        folders.setdefault(Path(folder).resolve(), folder)
+    target = None
+    if args.out is not None:
+        # Written in place onto a character device (/dev/null, a terminal) or a FIFO.
+        target = _check_out_file(parser, args.out, special=("a character device", "a FIFO"))
+        if special_kind(target) is None:
+            inputs = {f / name for f in folders for name in ("results.jsonl", "manifest.json")}
+            if target.resolve() in inputs:
+                parser.error(f"--out {args.out}: is an input of the table; give another file")
     records, manifests, where = [], [], {}
-    for folder in dict.fromkeys(args.dir):  # a folder named twice counts once
+    for resolved, folder in folders.items():
         recs, manifest = load_results(parser, folder)
         for r in recs:  # one (task, label, seed) may come from one folder only
             key = (r["task"], r["label"], r["seed"])
-            if key in where and where[key] != folder:
+            if key in where and where[key] != resolved:
                 parser.error(
-                    f"{folder}: {key[0]} / {key[1]} / seed {key[2]} is also in {where[key]};"
-                    " give each episode once"
+                    f"{folder}: {key[0]} / {key[1]} / seed {key[2]} is also in "
+                    f"{folders[where[key]]}; give each episode once"
                 )
-            where[key] = folder
+            where[key] = resolved
         records += recs
         manifests.append(manifest)
     manifest = manifests[0] if len(manifests) == 1 else manifests
-    if args.out:
-        target = Path(args.out)
-        if target.is_dir():
-            parser.error(f"--out {args.out}: is a folder; give a file name such as table.md")
-        for above in target.parents:
-            if above.exists() and not above.is_dir():
-                parser.error(f"--out {args.out}: {above} is a file, not a folder")
     text = report.full_report(records, manifest)
     print(text)
-    if args.out:
+    if target is not None:
         try:
             atomic_write(target, text + "\n")
         except OSError as err:
@@ -549,9 +725,11 @@ def cmd_table(parser, args, argv) -> int:
 def cmd_plot(parser, args, argv) -> int:
     from benchmarks import report
 
+    if args.out is not None:
+        make_out_dir(parser, args.out, "--out")  # an empty --out exits 2
     records, _ = load_results(parser, args.dir)
-    folder = Path(args.out) if args.out else Path(args.dir) / "plots"
-    make_out_dir(parser, str(folder), "--out" if args.out else "DIR")
+    folder = Path(args.out) if args.out is not None else Path(args.dir) / "plots"
+    make_out_dir(parser, str(folder), "--out" if args.out is not None else "DIR")
     try:
         files = report.plot(records, folder)
     except ImportError as err:
@@ -560,6 +738,30 @@ def cmd_plot(parser, args, argv) -> int:
     for f in files:
         print(f)
     return 0
+
+
+def check_camera(parser, task, camera: str | None) -> None:
+    """``--camera``: a camera name of ``task``'s model, an id ``0..ncam-1`` or ``-1``
+    (MuJoCo's free camera); anything else exits 2 listing the allowed values."""
+    if camera is None:
+        return
+    import mujoco
+
+    model = task.mj_model
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+    text = camera.strip()
+    if text.lstrip("-").isdigit() and -1 <= int(text) < model.ncam:
+        return
+    if text and text in names:
+        return
+    allowed = ["-1 (the free camera)"]
+    if model.ncam:
+        allowed.append(f"ids 0..{model.ncam - 1}")
+    allowed += [repr(n) for n in names if n]
+    parser.error(
+        f"--camera {camera!r}: the {task.name} model has no such camera; allowed: "
+        + ", ".join(allowed)
+    )
 
 
 def cmd_video(parser, args, argv) -> int:
@@ -575,19 +777,24 @@ def cmd_video(parser, args, argv) -> int:
         parser.error(
             f"--method: unknown method {args.method!r}; known: {', '.join(methods.names())}"
         )
-    _enable_cache()
+    out = _check_out_file(parser, args.out)
     task_over, method_over = parse_sets(parser, args.set, methods.names())
+    unused = sorted(set(method_over) - {args.method})
+    if unused:
+        parser.error(f"--set {unused[0]}.*: method {unused[0]!r} is not --method")
+    _enable_cache()
     pair = Pair(args.task, args.method, args.method, method_over.get(args.method, {}), task_over)
     try:
         task, controller = runner.build(pair)
     except (ValueError, TypeError) as err:
-        parser.error(f"{args.task} / {args.method}: {err}")
+        parser.error(f"{args.task} / {args.method}: {runner.one_line(err)}")
+    check_camera(parser, task, args.camera)  # before the episode's compile
     try:
         n = video.record(
             task,
             controller,
             seed=args.seed,
-            out=args.out,
+            out=out,
             steps=args.steps,
             every=args.every,
             fps=args.fps,
@@ -596,8 +803,9 @@ def cmd_video(parser, args, argv) -> int:
             camera=args.camera,
         )
     except video.VideoUnavailable as err:
-        print(f"into-bench video: {err}", file=sys.stderr)
-        return 1
+        raise CommandFailed(f"error: {err}") from err
+    except OSError as err:
+        raise CommandFailed(f"error: cannot write {args.out}: {err.strerror or err}") from err
     print(f"wrote {n} frames to {args.out}")
     return 0
 
@@ -612,7 +820,20 @@ COMMANDS = {
 }
 
 
+def _debug() -> bool:
+    """``INTO_BENCH_DEBUG`` set (and not ``0``): errors keep their tracebacks."""
+    return os.environ.get("INTO_BENCH_DEBUG", "") not in ("", "0")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Runs one subcommand; returns the exit status (a bad argument exits 2 through
+    ``SystemExit``).
+
+    After the arguments are accepted, a failure is one line on stderr, never a
+    traceback: :class:`CommandFailed` (status 1, or 130 for Ctrl-C) says what failed
+    and what was kept; any other exception is the safety net, one line naming its type
+    and ``INTO_BENCH_DEBUG=1``, which re-raises it instead.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -620,7 +841,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Headless rendering: MuJoCo picks its GL backend when it is first imported.
         os.environ.setdefault("MUJOCO_GL", "egl")
     sub = parser._subparsers._group_actions[0].choices[args.command]  # noqa: SLF001
-    return COMMANDS[args.command](sub, args, argv)
+    try:
+        return COMMANDS[args.command](sub, args, argv)
+    except CommandFailed as err:
+        if _debug():
+            raise
+        print(f"{sub.prog}: {err}", file=sys.stderr)
+        return err.status
+    except KeyboardInterrupt:
+        print(f"{sub.prog}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # noqa: BLE001 - the safety net: one line, not a traceback
+        if _debug():
+            raise
+        print(
+            f"{sub.prog}: error: {type(err).__name__}: {runner.one_line(err)} (unexpected; "
+            "run with INTO_BENCH_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ with no progress (no pair started or finished) for that long, without stopping i
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import functools
 import math
@@ -41,7 +42,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from benchmarks import store
+from benchmarks import spec, store
 from benchmarks.spec import Pair, dumps, fingerprint, pair_settings
 
 # Minutes without progress before the watchdog reports (a full-length CPU pair can
@@ -84,14 +85,42 @@ def build(pair: Pair):
     return _BUILT[key]
 
 
-def validate_pairs(parser, pairs: Sequence[Pair], seeds: Sequence[int]) -> dict[str, dict]:
-    """Builds every task and controller once; a bad setting exits 2 with its message."""
+def one_line(err: BaseException) -> str:
+    """An exception as one line: its first non-empty line, at most 300 characters."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    text = lines[0] if lines else type(err).__name__
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def validate_pairs(
+    parser, pairs: Sequence[Pair], seeds: Sequence[int], devices: Sequence[Any] | None = None
+) -> dict[str, dict]:
+    """Builds every task and controller once; a bad setting exits 2 with its message.
+
+    With ``devices`` (the seeds are split over them), a pair whose
+    :func:`benchmarks.spec.memory_estimate` exceeds the first device's memory
+    (:func:`benchmarks.spec.device_memory`) exits 2 too, naming ``num_samples``,
+    before anything is compiled.
+    """
     settings = {}
+    limit, where = spec.device_memory(devices[0]) if devices else (None, "")
+    per_device = -(-len(seeds) // len(devices)) if devices else len(seeds)
     for pair in pairs:
         try:
             task, _ = build(pair)
         except (ValueError, TypeError) as err:
-            parser.error(f"{pair.task} / {pair.label}: {err}")
+            parser.error(f"{pair.task} / {pair.label}: {one_line(err)}")
+        hyper = spec.effective_hyperparameters(pair.method, task, pair.overrides)
+        need = spec.memory_estimate(task, hyper, per_device)
+        if limit is not None and need > limit:
+            k = hyper.get("num_samples")
+            parser.error(
+                f"{pair.task} / {pair.label}: num_samples={k} with {per_device} seeds per "
+                f"device needs at least {spec.format_bytes(need)} ({need} bytes: K x T x "
+                f"(nx + nu + nf) x 4 bytes x seeds = {k} x {task.horizon} x "
+                f"{task.nx + task.nu + int(sum(task.feature_shape))} x 4 x {per_device}), more "
+                f"than the {spec.format_bytes(limit)} of {where}; lower num_samples or --seeds"
+            )
         settings[pair.key] = pair_settings(pair, task, seeds)
     names = [p.part_name for p in pairs]
     if len(set(names)) != len(names):
@@ -585,35 +614,72 @@ class Watchdog:
 # --------------------------------------------------------------------------------------
 # A whole run
 # --------------------------------------------------------------------------------------
-def execute(parser, opts: RunOptions, pairs: Sequence[Pair], argv: Sequence[str]) -> list[dict]:
+class RunFailed(Exception):
+    """A pair failed while it ran (``pair``: its key; the cause is ``__cause__``)."""
+
+    def __init__(self, pair: str, err: BaseException):
+        super().__init__(f"{pair}: {type(err).__name__}: {one_line(err)}")
+        self.pair = pair
+
+
+def execute(
+    parser,
+    opts: RunOptions,
+    pairs: Sequence[Pair],
+    argv: Sequence[str],
+    lock: store.FolderLock | None = None,
+) -> list[dict]:
     """Validates, runs the unfinished pairs (each part written as it finishes), reports.
 
-    With ``opts.batch_variants`` the unfinished pairs run in the groups of
+    Everything that can be checked before compiling is checked before the folder is
+    created: the devices, every task and controller (and their memory estimate), the
+    parts already there. Only then ``lock`` (a :class:`benchmarks.store.FolderLock`
+    the caller entered; default: one taken here) creates the folder and takes the
+    lock. With ``opts.batch_variants`` the unfinished pairs run in the groups of
     :func:`group_pairs` (:func:`run_group`); a group of one runs as :func:`run_pair`.
+
+    Raises:
+      RunFailed: a pair raised while it ran (its finished predecessors are on disk).
+      benchmarks.store.FolderError: a write into the folder failed (the message says
+        where the episodes went).
     """
-    with Watchdog(opts.out, opts.watchdog_minutes) as dog:
-        return _execute(parser, opts, pairs, argv, dog)
+    with contextlib.ExitStack() as stack:
+        if lock is None:
+            lock = stack.enter_context(store.FolderLock(parser, opts.out))
+        dog = stack.enter_context(Watchdog(opts.out, opts.watchdog_minutes))
+        return _execute(parser, opts, pairs, argv, dog, lock)
 
 
-def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]:
+def _execute(
+    parser, opts: RunOptions, pairs, argv, dog: Watchdog, lock: store.FolderLock
+) -> list[dict]:
     import jax
     from tqdm import tqdm
 
     devices = device_list(parser, opts.device, opts.num_devices)
     dog.beat("building the tasks and controllers")
-    settings = validate_pairs(parser, pairs, opts.seeds)
+    settings = validate_pairs(parser, pairs, opts.seeds, devices)
     out = opts.out
-    done = store.finished_pairs(parser, out, pairs, settings, opts.resume, opts.overwrite)
-    store.write_manifest(
-        out,
-        settings,
-        argv,
-        label=opts.label or default_label(),
-        seeds=opts.seeds,
-        devices_used=devices,
-        step_timing_calls=opts.step_timing_calls,
-        cache_dir=opts.cache_dir,
-    )
+    args = (parser, out, pairs, settings, opts.resume, opts.overwrite)
+    store.finished_pairs(*args, prepare=False)  # the checks, before anything is created
+    lock.acquire()
+    done = store.finished_pairs(*args)
+    try:
+        store.write_manifest(
+            out,
+            settings,
+            argv,
+            label=opts.label or default_label(),
+            seeds=list(opts.seeds),
+            devices_used=devices,
+            step_timing_calls=opts.step_timing_calls,
+            cache_dir=opts.cache_dir,
+        )
+    except OSError as err:
+        raise store.FolderError(
+            f"cannot write {out / 'manifest.json'}: {err.strerror or err} (nothing has run)"
+        ) from err
+    seeds = list(opts.seeds)
 
     todo = [p for p in pairs if p.key not in done]
     groups = group_pairs(todo, settings) if opts.batch_variants else [[p] for p in todo]
@@ -634,38 +700,53 @@ def _execute(parser, opts: RunOptions, pairs, argv, dog: Watchdog) -> list[dict]
     def alone(pair: Pair) -> None:
         dog.beat(pair.key)
         step_calls = opts.step_timing_calls
-        records = run_pair(pair, opts.seeds, settings[pair.key], step_calls, opts.device, devices)
+        try:
+            records = run_pair(pair, seeds, settings[pair.key], step_calls, opts.device, devices)
+        except Exception as err:  # noqa: BLE001 - named with its pair; the parts stay
+            raise RunFailed(pair.key, err) from err
         finished(pair, records)
 
-    for group in groups:
-        more = f" (and {len(group) - 1} more variants in one program)" if len(group) > 1 else ""
-        bar.set_postfix_str(group[0].key + more)
-        with jax.default_device(opts.device):
-            if len(group) == 1:
-                alone(group[0])
-                continue
-            dog.beat(group[0].key + more)
-            try:
-                run_group(
-                    group,
-                    opts.seeds,
-                    settings,
-                    opts.step_timing_calls,
-                    opts.device,
-                    devices,
-                    on_records=finished,
-                )
-            except BatchUnsupported as err:  # raised before anything ran
-                print(
-                    f"into-bench: cannot batch the variants ({err}); running them one by one",
-                    file=sys.stderr,
-                )
-                for pair in group:
-                    alone(pair)
-    bar.close()
+    try:
+        for group in groups:
+            more = f" (and {len(group) - 1} more variants in one program)" if len(group) > 1 else ""
+            bar.set_postfix_str(group[0].key + more)
+            with jax.default_device(opts.device):
+                if len(group) == 1:
+                    alone(group[0])
+                    continue
+                dog.beat(group[0].key + more)
+                try:
+                    run_group(
+                        group,
+                        seeds,
+                        settings,
+                        opts.step_timing_calls,
+                        opts.device,
+                        devices,
+                        on_records=finished,
+                    )
+                except BatchUnsupported as err:  # raised before anything ran
+                    print(
+                        f"into-bench: cannot batch the variants ({err}); running them one by one",
+                        file=sys.stderr,
+                    )
+                    for pair in group:
+                        alone(pair)
+                except (store.FolderError, RunFailed):
+                    raise
+                except Exception as err:  # noqa: BLE001 - named with its group
+                    raise RunFailed(group[0].key + more, err) from err
+    finally:
+        bar.close()
     dog.beat("writing results.jsonl")
-    n = store.rebuild_results(out)
+    try:
+        n = store.rebuild_results(out)
+        records = store.read_jsonl(out / "results.jsonl")
+    except OSError as err:
+        raise store.FolderError(
+            f"cannot rebuild {out / 'results.jsonl'}: {err.strerror or err} (the parts are "
+            "written; a --resume run rebuilds it)"
+        ) from err
     print(f"wrote {n} episodes to {out / 'results.jsonl'} (manifest: {out / 'manifest.json'})")
     keys = {p.key for p in pairs}
-    records = store.read_jsonl(out / "results.jsonl")
     return [r for r in records if f"{r['task']}__{r['label']}" in keys]

@@ -157,15 +157,24 @@ def parse_sets(
 ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """``["into.lambda_=0.2", "task.costs=authors"]`` -> (task overrides, method overrides).
 
-    Values follow :func:`parse_value`; a bad one exits 2 naming the item.
+    Values follow :func:`parse_value`; a bad one exits 2 naming the item, and so does a
+    ``scope.key`` given twice (even with the same value).
     """
     task_over: dict[str, Any] = {}
     method_over: dict[str, dict[str, Any]] = {}
+    seen: dict[str, str] = {}
     for item in items or ():
         target, sep, raw = item.partition("=")
         scope, dot, key = target.strip().partition(".")
+        scope, key = scope.strip(), key.strip()
         if not sep or not dot or not key:
             parser.error(f"--set {item!r}: expected method.key=value or task.key=value")
+        name = f"{scope}.{key}"
+        if name in seen:
+            parser.error(
+                f"--set {item!r}: {name} is already set by --set {seen[name]!r}; give each key once"
+            )
+        seen[name] = item
         if scope != "task" and scope not in method_names:
             parser.error(
                 f"--set {item!r}: unknown scope {scope!r}; use 'task' or one of "
@@ -201,7 +210,7 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
 
     Values follow :func:`parse_value` (JSON, or a bare word as a string; a bad one exits
     2 naming the item). A bare item without ``=`` names a preset: ``into[paper]`` ->
-    ``{"preset": "paper"}``.
+    ``{"preset": "paper"}``. A key given twice (or two presets) exits 2.
     """
     m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
     if not m:
@@ -213,6 +222,12 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
     for item in split_methods(body or ""):
         key, sep, raw = item.partition("=")
         key = key.strip()
+        twice = "preset" if not sep else key
+        if twice in overrides:
+            parser.error(
+                f"--methods {spec!r}: {twice} is given twice; give each key (and at most one "
+                "preset) once"
+            )
         if not sep and _BARE.match(key):
             # A bare word names a preset: into[paper], into[recommended].
             from into_jax import methods
@@ -375,3 +390,53 @@ def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
             seen.append(full)
             specs.append(label)
     return specs
+
+
+# --------------------------------------------------------------------------------------
+# Bounds checked before anything is compiled
+# --------------------------------------------------------------------------------------
+# Seeds become uint32 PRNG keys (into_jax.mpc.seed_inputs).
+SEED_MAX = 2**32 - 1
+
+
+def memory_estimate(task, hyperparameters: dict[str, Any], seeds_per_device: int) -> int:
+    """A rough lower bound, in bytes, of the device memory one pair's episode program
+    needs: one sampled trajectory per sample and seed, in float32,
+
+        bytes = K x T x (nx + nu + nf) x 4 x seeds_per_device
+
+    with ``K = num_samples`` (1 for a method without samples), ``T`` the horizon and
+    ``nf`` the task's contact features. A compiled program holds more than this (the
+    rollouts' intermediates, iLQG's derivatives): it is meant to refuse only sizes that
+    cannot fit, never a run that would.
+    """
+    k = hyperparameters.get("num_samples")
+    k = k if isinstance(k, int) and not isinstance(k, bool) and k > 0 else 1
+    nf = int(math.prod(getattr(task, "feature_shape", (0,))))
+    return k * int(task.horizon) * (int(task.nx) + int(task.nu) + nf) * 4 * int(seeds_per_device)
+
+
+def device_memory(device) -> tuple[int | None, str]:
+    """``(bytes, what)``: the memory JAX reports for ``device`` (``bytes_limit``), else
+    the host's physical memory; ``(None, ...)`` where neither is known."""
+    import os
+
+    try:
+        stats = device.memory_stats()
+    except Exception:  # noqa: BLE001 - backends without memory statistics raise
+        stats = None
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"]), f"{device.device_kind} ({device})"
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"), "the host's memory"
+    except (AttributeError, ValueError, OSError):
+        return None, "unknown"
+
+
+def format_bytes(n: float) -> str:
+    """``1.5e12`` -> ``"1.5 TB"`` (powers of 1000)."""
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if abs(n) < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    raise AssertionError("unreachable")

@@ -9,20 +9,27 @@ the manifest.
 A folder ``DIR`` holds ``parts/<task>__<label>.jsonl`` (one per finished pair),
 ``results.jsonl`` (the parts concatenated), ``manifest.json`` and the lock file
 ``.into-bench.lock``. Every file is written through a unique temporary name
-(``NAME.<pid>.<hex>.tmp``) and ``os.replace``. Errors in the user's input (a folder
-that cannot be written, a locked folder, a part file of other settings) go through
-``parser.error`` (exit status 2, one line).
+(``NAME.<pid>.<hex>.tmp``) and ``os.replace`` (:func:`atomic_write`, which never
+replaces what is not a regular file). Errors in the user's input (a folder that cannot
+be written, a locked folder, a part file of other settings) go through
+``parser.error`` (exit status 2, one line), all found before the run creates anything
+(:func:`check_out_dir`, :class:`FolderLock`). A write that fails once episodes have
+run raises :class:`FolderError`, after saving the episodes elsewhere (:func:`rescue`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
 import secrets
+import shutil
+import stat
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,19 +48,85 @@ def tmp_name(path: Path) -> Path:
     return path.with_name(f"{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
 
 
+_KINDS = {
+    stat.S_IFDIR: "a folder",
+    stat.S_IFSOCK: "a socket",
+    stat.S_IFBLK: "a block device",
+}
+
+
+def special_kind(path: str | os.PathLike) -> str | None:
+    """What ``path`` (its symlinks followed) is where :func:`atomic_write` would write to
+    it directly or refuse it: ``"a character device"``, ``"a FIFO"``, ``"a folder"``,
+    ``"a socket"``, ``"a block device"``; ``None`` for a regular file or a new path."""
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):  # a new path (or one under a file)
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
 def atomic_write(path: Path, text: str) -> None:
-    """Writes ``path`` via a unique ``path.<pid>.<hex>.tmp`` + ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = tmp_name(path)
+    """Writes ``text`` to ``path``, never replacing what is not a regular file.
+
+    * A new path or a regular file (through its symlinks: the link stays): a unique
+      ``<target>.<pid>.<hex>.tmp`` beside it, then ``os.replace``, so a reader sees
+      the old or the new text, never a part; an old file's permission bits are kept.
+    * A character device (``/dev/null``, a terminal) or a FIFO with a reader: written
+      directly, in place.
+    * Anything else (a folder, a socket, a block device, a FIFO nobody reads):
+      ``OSError`` naming it; nothing is changed.
+    """
+    path = Path(path)
+    real = Path(os.path.realpath(path))
+    kind = special_kind(real)
+    if kind is not None:
+        _write_in_place(path, real, kind, text)
+        return
+    real.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_name(real)
     try:
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with contextlib.suppress(FileNotFoundError):
+            os.chmod(tmp, stat.S_IMODE(os.stat(real).st_mode))
+        os.replace(tmp, real)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _write_in_place(path: Path, real: Path, kind: str, text: str) -> None:
+    """:func:`atomic_write` onto a character device or FIFO; other kinds are refused."""
+    if kind == "a character device":
+        with open(real, "w", encoding="utf-8") as f:
+            f.write(text)
+        return
+    if kind != "a FIFO":
+        code = errno.EISDIR if kind == "a folder" else errno.EINVAL
+        raise OSError(code, f"is {kind}, not a file (left as it is)", str(path))
+    try:  # non-blocking open: a FIFO without a reader fails at once instead of hanging
+        fd = os.open(real, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as err:
+        if err.errno == errno.ENXIO:
+            msg = "is a FIFO that nobody reads (left as it is)"
+            raise OSError(errno.ENXIO, msg, str(path)) from None
+        raise
+    try:
+        os.set_blocking(fd, True)
+        data = text.encode("utf-8")
+        while data:
+            data = data[os.write(fd, data) :]
+    finally:
+        os.close(fd)
 
 
 _TMP = re.compile(r"\.(\d+)\.[0-9a-f]+\.tmp$")
@@ -158,8 +231,72 @@ def check_record(rec: dict) -> str | None:
 # --------------------------------------------------------------------------------------
 # The folder and its lock
 # --------------------------------------------------------------------------------------
+# A run needs little room (parts of a few kB each), but none at all is a full disk.
+MIN_FREE_BYTES = 1 << 20
+# The files of a results folder that must be regular files where they exist.
+OWN_FILES = ("results.jsonl", "manifest.json", LOCK_NAME)
+
+
+def _empty(parser, folder: str, flag: str) -> None:
+    if not str(folder).strip():
+        parser.error(f"{flag}: empty; give a folder name (e.g. {flag} out/run1)")
+
+
+def _probe(parser, where: Path, folder: str, flag: str, what: str) -> None:
+    """Creates and removes a folder in ``where``: exit 2 naming ``flag`` if it cannot
+    (a read-only or special file system that permission bits do not show)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=f".into-bench-probe-{os.getpid()}-", dir=where))
+    except OSError as err:
+        parser.error(f"{flag} {folder}: {what}: {err.strerror or err}")
+    free = shutil.disk_usage(where).free
+    if free < MIN_FREE_BYTES:
+        parser.error(
+            f"{flag} {folder}: its file system has {free} bytes free (a full disk); free "
+            f"some space or use another {flag}"
+        )
+
+
+def check_out_dir(parser, folder: str, flag: str = "--out") -> Path:
+    """Checks, creating nothing, that ``folder`` can be (or become) a results folder.
+
+    Exit 2 naming ``flag`` for an empty name, a file in the way (the folder itself or
+    a parent), a place where no folder can be created or written, a full disk
+    (:data:`MIN_FREE_BYTES`), a ``parts`` that is not a folder, or one of
+    :data:`OWN_FILES` that is not a regular file.
+    """
+    _empty(parser, folder, flag)
+    out = Path(folder)
+    if not out.exists():
+        above = next((p for p in out.absolute().parents if p.exists()), None)
+        if above is None or not above.is_dir():
+            parser.error(f"{flag} {folder}: cannot create the folder: {above} is a file")
+        _probe(parser, above, folder, flag, f"cannot create the folder in {above}")
+        return out
+    if not out.is_dir():
+        parser.error(f"{flag} {folder}: is a file, not a folder")
+    _probe(parser, out, folder, flag, "the folder is not writable")
+    parts = out / "parts"
+    if parts.exists() and not parts.is_dir():
+        parser.error(
+            f"{flag} {folder}: {parts} is a file, not a folder (the part files go there); "
+            f"move it away or use another {flag}"
+        )
+    if parts.is_dir():
+        _probe(parser, parts, folder, flag, f"{parts} is not writable")
+    for name in OWN_FILES:
+        kind = special_kind(out / name)
+        if kind is not None:
+            parser.error(
+                f"{flag} {folder}: {out / name} is {kind}, not a file; move it away or use "
+                f"another {flag}"
+            )
+    return out
+
+
 def make_out_dir(parser, folder: str, flag: str = "--out") -> Path:
     """Creates the output folder (and parents); exit 2 naming ``flag`` if it cannot."""
+    _empty(parser, folder, flag)
     out = Path(folder)
     if out.exists() and not out.is_dir():
         parser.error(f"{flag} {folder}: is a file, not a folder")
@@ -172,31 +309,83 @@ def make_out_dir(parser, folder: str, flag: str = "--out") -> Path:
     return out
 
 
-@contextlib.contextmanager
-def lock_folder(parser, out: Path):
-    """Holds an exclusive ``fcntl.flock`` on ``out/.into-bench.lock`` (with our pid in
-    it); exit 2 with "OUT is in use by pid N" when another process holds it."""
-    import fcntl
+class FolderLock:
+    """An exclusive ``fcntl.flock`` on ``out/.into-bench.lock`` for a whole run, taken
+    in two steps so that a refused run creates nothing.
 
-    path = out / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as err:
-        parser.error(f"--out {out}: cannot create the lock file {path}: {err.strerror or err}")
-    try:
+    Entering takes the lock file where it already exists (creating nothing): exit 2
+    with "OUT is in use by pid N" when another process holds it, before any task is
+    built. :meth:`acquire`, once everything is checked, creates the folder and the
+    lock file where missing, takes the lock (if not yet held) and writes our pid into
+    it. Leaving releases it.
+    """
+
+    def __init__(self, parser, out: Path, flag: str = "--out"):
+        self.parser, self.out, self.flag = parser, Path(out), flag
+        self.path = self.out / LOCK_NAME
+        self.acquired = False
+        self._fd: int | None = None
+
+    def __enter__(self) -> FolderLock:
+        if os.path.lexists(self.path):
+            self._take(os.O_RDWR)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # releases the lock
+            self._fd = None
+
+    def acquire(self) -> Path:
+        """Creates the folder and the lock file where missing and holds the lock."""
+        if self._fd is None:
+            make_out_dir(self.parser, str(self.out), self.flag)
+            self._take(os.O_RDWR | os.O_CREAT)
+        try:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as err:
+            self.parser.error(
+                f"{self.flag} {self.out}: cannot write the lock file {self.path}: "
+                f"{err.strerror or err}"
+            )
+        self.acquired = True
+        return self.path
+
+    def _take(self, flags: int) -> None:
+        import fcntl
+
+        try:
+            fd = os.open(self.path, flags, 0o644)
+        except OSError as err:
+            self.parser.error(
+                f"{self.flag} {self.out}: cannot open the lock file {self.path}: "
+                f"{err.strerror or err}"
+            )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             owner = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
-            parser.error(
-                f"--out {out}: {out} is in use by pid {owner} (another into-bench run); "
-                "wait for it to finish or use another --out"
+            os.close(fd)
+            self.parser.error(
+                f"{self.flag} {self.out}: {self.out} is in use by pid {owner} (another "
+                f"into-bench run); wait for it to finish or use another {self.flag}"
             )
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        yield path
-    finally:
-        os.close(fd)  # releases the lock
+        except OSError as err:
+            os.close(fd)
+            self.parser.error(
+                f"{self.flag} {self.out}: cannot lock {self.path}: {err.strerror or err}"
+            )
+        self._fd = fd
+
+
+@contextlib.contextmanager
+def lock_folder(parser, out: Path):
+    """Holds an exclusive ``fcntl.flock`` on ``out/.into-bench.lock`` (with our pid in
+    it), creating the folder if needed; exit 2 with "OUT is in use by pid N" when
+    another process holds it (:class:`FolderLock` in one step)."""
+    with FolderLock(parser, out) as lock:
+        yield lock.acquire()
 
 
 # --------------------------------------------------------------------------------------
@@ -209,22 +398,26 @@ def finished_pairs(
     settings: dict[str, dict],
     resume: bool,
     overwrite: bool,
+    *,
+    prepare: bool = True,
 ) -> set[str]:
-    """Prepares ``out`` for a run: the keys of the pairs already done there.
+    """Checks and prepares ``out`` for a run: the keys of the pairs already done there.
 
     Earlier parts need ``resume`` (kept: each must match its pair's fingerprint) or
-    ``overwrite`` (parts, manifest and results deleted); stale temporary files go.
+    ``overwrite`` (parts, manifest and results deleted). With ``prepare`` (the folder
+    locked) the deletions happen, stale temporary files go and ``parts`` is created;
+    without it nothing is changed (the checks only, before the folder exists).
     """
     parts = out / "parts"
     done: set[str] = set()
-    if parts.exists():
+    if parts.is_dir():
         existing = {p.name for p in parts.glob("*.jsonl")}
         if existing and not (resume or overwrite):
             parser.error(
                 f"--out {out}: already holds results; pass --resume to continue it or "
                 "--overwrite to start over"
             )
-        if overwrite:
+        if overwrite and prepare:
             for name in existing:
                 (parts / name).unlink()
             for name in ("manifest.json", "results.jsonl"):
@@ -245,15 +438,69 @@ def finished_pairs(
                         "(seeds, hyperparameters or task config); use another --out"
                     )
                 done.add(pair.key)
-    remove_stale_tmp(parts)
-    remove_stale_tmp(out)
+    elif parts.exists():
+        parser.error(f"--out {out}: {parts} is a file, not a folder; move it away")
+    if prepare:
+        remove_stale_tmp(parts)
+        remove_stale_tmp(out)
+        try:
+            parts.mkdir(exist_ok=True)
+        except OSError as err:
+            parser.error(f"--out {out}: cannot create {parts}: {err.strerror or err}")
     return done
 
 
+class FolderError(Exception):
+    """A write into the results folder failed once the run had begun (one line: what
+    failed, and where the episodes it could not write were saved)."""
+
+
+def rescue(pair: Pair, text: str) -> str:
+    """Saves a part's text outside the results folder, in a new file of the system's
+    temporary folder (or, failing that, on stdout); returns where it went."""
+    try:
+        fd, name = tempfile.mkstemp(
+            prefix=f"into-bench-{os.getpid()}-", suffix="-" + pair.part_name
+        )
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        return name
+    except OSError:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return "stdout (printed above: one JSON object per line)"
+
+
 def write_part(out: Path, pair: Pair, records: Sequence[dict]) -> None:
-    """``parts/<pair's part name>`` (atomically), then ``results.jsonl`` rebuilt."""
-    atomic_write(out / "parts" / pair.part_name, "".join(dumps(r) + "\n" for r in records))
-    rebuild_results(out)
+    """``parts/<pair's part name>`` (atomically), then ``results.jsonl`` rebuilt.
+
+    Raises:
+      FolderError: either write failed; where the part was not written its records
+        are saved first (:func:`rescue`) and the message says where.
+    """
+    path = out / "parts" / pair.part_name
+    text = "".join(dumps(r) + "\n" for r in records)
+    try:
+        atomic_write(path, text)
+    except OSError as err:
+        where = rescue(pair, text)
+        raise FolderError(
+            f"cannot write {path}: {err.strerror or err}; its {len(records)} episodes are "
+            f"saved in {where} (copy them to {path} once it can be written: --resume then "
+            "keeps them)"
+        ) from err
+    try:
+        rebuild_results(out)
+    except OSError as err:
+        raise FolderError(
+            f"wrote {path} but cannot rebuild {out / 'results.jsonl'}: {err.strerror or err} "
+            "(a --resume run rebuilds it)"
+        ) from err
+
+
+def kept_parts(out: Path, pairs: Sequence[Pair]) -> list[str]:
+    """The part files of ``pairs`` that ``out/parts`` holds (in the pairs' order)."""
+    return [p.part_name for p in pairs if (out / "parts" / p.part_name).is_file()]
 
 
 def rebuild_results(out: Path) -> int:

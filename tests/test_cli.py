@@ -9,13 +9,19 @@ methods, committed) serves the table and plot tests.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shlex
+import stat
+import tempfile
+import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
-from benchmarks import cli, report, runner, video
+from benchmarks import cli, report, runner, spec, store, video
 
 DATA = Path(__file__).parent / "data" / "small_results"
 TINY = ["--set", "task.horizon=5", "--set", "task.episode_steps=8"]
@@ -59,6 +65,13 @@ def base_run(tmp_path_factory):
 def _records(out: Path) -> list[dict]:
     with open(out / "results.jsonl", encoding="utf-8") as f:
         return [json.loads(line) for line in f]
+
+
+def _error_line(err: str) -> str:
+    """The one line a failed command printed (status 1 or 130): exactly one."""
+    lines = [line for line in err.splitlines() if line.startswith("into-bench ")]
+    assert len(lines) == 1, err
+    return lines[0]
 
 
 # -- run ---------------------------------------------------------------------------------
@@ -105,7 +118,7 @@ def test_existing_out_needs_resume_or_overwrite(base_run, capsys):
     assert "--resume" in capsys.readouterr().err
 
 
-def test_resume_after_failure(base_run, tmp_path, monkeypatch):
+def test_resume_after_failure(base_run, tmp_path, monkeypatch, capsys):
     # The run dies in its second pair: the first pair's part is on disk.
     out, real, ran = tmp_path / "c", runner.run_pair, []
 
@@ -117,8 +130,12 @@ def test_resume_after_failure(base_run, tmp_path, monkeypatch):
 
     with monkeypatch.context() as m:
         m.setattr(runner, "run_pair", fail_after_one)
-        with pytest.raises(RuntimeError, match=r"injected failure in cartpole__mppi\[num_"):
-            cli.main(["run", *RUN, "--out", str(out)])
+        assert cli.main(["run", *RUN, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    line = _error_line(err)
+    assert "cartpole__mppi[num_samples=4]: RuntimeError: injected failure in" in line
+    assert "1 of 2 parts are in" in line and "continue with: into-bench run" in line
     assert ran == ["cartpole__mppi"]
     parts = sorted((out / "parts").glob("*.jsonl"))
     assert [p.name for p in parts] == ["cartpole__mppi.jsonl"]
@@ -514,3 +531,340 @@ def test_committed_full_tables_keep_their_settings(folder):
         task = built[config]
         eff = spec.effective_hyperparameters(s["method"], task, s["overrides"])
         assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
+
+
+# -- errors after validation (issue 27) --------------------------------------------------------
+# These fail (or run) before any compile: runner.run_pair is replaced by a stand-in that
+# returns one real record per seed, with the pair's fingerprint (so --resume accepts it).
+GOOD = json.loads((DATA / "results.jsonl").read_text(encoding="utf-8").splitlines()[0])
+FAKE_RUN = ["run", *RUN]  # two pairs, two seeds (nothing compiles with _fake_pairs)
+REAL_ATOMIC_WRITE = store.atomic_write
+
+
+def _fake_pairs(monkeypatch, fail_on: int | None = None, exc: BaseException | None = None):
+    """Replaces ``runner.run_pair``; the ``fail_on``-th call (1-based) raises ``exc``.
+    Returns the list of pair keys it was called with."""
+    calls: list[str] = []
+
+    def fake(pair, seeds, settings, *args, **kwargs):
+        calls.append(pair.key)
+        if len(calls) == fail_on:
+            raise exc
+        fp = spec.fingerprint(settings)
+        return [
+            dict(GOOD, task=pair.task, method=pair.method, label=pair.label, seed=s)
+            | {"settings_fingerprint": fp}
+            for s in seeds
+        ]
+
+    monkeypatch.setattr(runner, "run_pair", fake)
+    return calls
+
+
+def _enospc_on(name: str):
+    """``store.atomic_write`` that fails with a full disk for the file ``name``."""
+    real = store.atomic_write
+
+    def write(path, text):
+        if Path(path).name == name:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, text)
+
+    return write
+
+
+@pytest.mark.parametrize("fault", ["exception", "disk-full-part", "ctrl-c"])
+def test_a_late_failure_is_one_line_and_keeps_finished_episodes(
+    fault, tmp_path, monkeypatch, capsys
+):
+    out = tmp_path / "o"
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where rescued parts go
+    second = "cartpole__mppi[num_samples=4].jsonl"
+    if fault == "disk-full-part":
+        _fake_pairs(monkeypatch)
+        monkeypatch.setattr(store, "atomic_write", _enospc_on(second))
+    else:
+        exc = KeyboardInterrupt() if fault == "ctrl-c" else ValueError("boom\nline two")
+        _fake_pairs(monkeypatch, fail_on=2, exc=exc)
+    rc = cli.main([*FAKE_RUN, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == (130 if fault == "ctrl-c" else 1), err
+    assert "Traceback" not in err and "line two" not in err
+    line = _error_line(err)
+    # The finished pair is kept, named, and the line says how to continue.
+    assert [p.name for p in (out / "parts").iterdir()] == ["cartpole__mppi.jsonl"]
+    assert len(_records(out)) == 2
+    assert "1 of 2 parts are in" in line and "(cartpole__mppi.jsonl)" in line
+    command = line.split("continue with: ", 1)[1]
+    assert command.startswith("into-bench run ") and command.endswith("--resume")
+    if fault == "ctrl-c":
+        assert line.startswith("into-bench run: interrupted; ")
+    elif fault == "exception":
+        assert "error: cartpole__mppi[num_samples=4]: ValueError: boom;" in line
+    else:
+        # The episodes whose part could not be written are saved, and the line says where.
+        assert f"cannot write {out / 'parts' / second}: No space left on device" in line
+        rescued = Path(line.split("episodes are saved in ", 1)[1].split(" (copy them to ")[0])
+        assert rescued.parent == tmp_path and rescued.name.endswith(second)
+        recs = [json.loads(x) for x in rescued.read_text().splitlines()]
+        assert [(r["label"], r["seed"]) for r in recs] == [
+            ("mppi[num_samples=4]", s) for s in (0, 1)
+        ]
+        monkeypatch.setattr(store, "atomic_write", REAL_ATOMIC_WRITE)
+    # The printed command continues the run (and runs only the missing pair).
+    calls = _fake_pairs(monkeypatch)
+    assert cli.main(shlex.split(command)[1:]) == 0
+    assert calls == ["cartpole__mppi[num_samples=4]"]
+    assert len(_records(out)) == 4
+
+
+ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
+
+
+@pytest.mark.parametrize(
+    "argv, texts",
+    [
+        (["--tasks", "nosuch", "--methods", "mppi", "--seeds", "1"], ["unknown task 'nosuch'"]),
+        ([*ONE, "--methods", "mppi", "--first-seed", "4294967296"], ["--first-seed", "0..42949"]),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--first-seed", "4294967295"]
+            + ["--seeds", "2"],
+            ["the last seed 4294967296 is beyond 4294967295"],
+        ),
+        (
+            [*ONE, "--methods", f"mppi[num_samples={10**12}]", *TINY],
+            [f"num_samples={10**12}", "needs at least", "bytes", "lower num_samples"],
+        ),
+        (
+            [*ONE, "--methods", "mppi", "--episode-steps", "2"]
+            + ["--set", 'task.episode_steps={"a":1}'],
+            ["--episode-steps and --set task.episode_steps"],
+        ),
+        ([*ONE, "--methods", "mppi", "--devices", "99", *TINY], ["--devices: must be in 1.."]),
+        (
+            [*ONE, "--methods", 'mppi[lambda_="0.1"]', *TINY],
+            ["lambda_: expected float | None, got '0.1'"],
+        ),
+        (
+            [*ONE, "--methods", "mppi[lambda_=0.1,lambda_=0.2]"],
+            ["lambda_ is given twice"],
+        ),
+        (
+            [*ONE, "--methods", "mppi", "--set", "mppi.lambda_=0.1", "--set", "mppi.lambda_=0.2"],
+            ["mppi.lambda_ is already set by --set 'mppi.lambda_=0.1'"],
+        ),
+        ([*ONE, "--methods", "mppi", "--set", "task.horizon=0"], ["horizon: must be an integer"]),
+    ],
+    ids=[
+        "unknown-task",
+        "seed-uint32",
+        "last-seed-uint32",
+        "memory",
+        "budget-twice",
+        "devices",
+        "string-number",
+        "key-twice-in-label",
+        "key-twice-in-set",
+        "bad-task-value",
+    ],
+)
+def test_a_refused_run_creates_nothing(argv, texts, tmp_path, monkeypatch, capsys):
+    calls = _fake_pairs(monkeypatch)
+    empty = tmp_path / "empty"  # an existing folder gets nothing either (no lock file)
+    empty.mkdir()
+    for out in (tmp_path / "new" / "out", empty):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["run", *argv, "--out", str(out)])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and "Traceback" not in err
+        errors = [line for line in err.splitlines() if ": error: " in line]
+        assert len(errors) == 1, err
+        for text in texts:
+            assert text in errors[0], errors[0]
+    assert not (tmp_path / "new").exists() and not list(empty.iterdir())
+    assert calls == []
+
+
+def _no_space(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+@pytest.mark.parametrize("problem", ["parts-is-a-file", "results-is-a-fifo", "disk-full", "lock"])
+def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monkeypatch, capsys):
+    calls = _fake_pairs(monkeypatch)
+    out = tmp_path / "o"
+    out.mkdir()
+    texts = {
+        "parts-is-a-file": "parts is a file, not a folder",
+        "results-is-a-fifo": "results.jsonl is a FIFO, not a file",
+        "disk-full": "bytes free (a full disk)",
+        "lock": "cannot write the lock file",
+    }
+    if problem == "parts-is-a-file":
+        (out / "parts").write_text("x")
+    elif problem == "results-is-a-fifo":
+        os.mkfifo(out / "results.jsonl")
+    elif problem == "disk-full":
+        monkeypatch.setattr(store.shutil, "disk_usage", lambda p: SimpleNamespace(free=0))
+    else:  # the lock file cannot be written: a full disk
+        monkeypatch.setattr(os, "pwrite", _no_space)
+    before = sorted(p.name for p in out.iterdir())
+    with pytest.raises(SystemExit) as e:
+        cli.main([*FAKE_RUN, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "Traceback" not in err
+    assert texts[problem] in err and f"--out {out}" in err
+    assert calls == []  # nothing ran
+    if problem != "lock":  # found before the folder is touched
+        assert sorted(p.name for p in out.iterdir()) == before
+    if problem == "results-is-a-fifo":
+        assert stat.S_ISFIFO(os.stat(out / "results.jsonl").st_mode)
+
+
+@pytest.mark.parametrize(
+    "extra, text",
+    [
+        (["--fps", "-1"], "--fps: must be a finite number > 0, got '-1'"),
+        (["--fps", "0"], "--fps: must be a finite number > 0, got '0'"),
+        (["--fps", "nan"], "--fps: must be a finite number > 0"),
+        (["--seed", "4294967296"], "--seed: must be an integer in 0..4294967295"),
+        (["--camera", "nosuch"], "--camera 'nosuch': the cartpole model has no such camera; "),
+        (["--camera", "3"], "allowed: -1 (the free camera)"),
+        (["--set", "into.k=0.5"], "--set into.*: method 'into' is not --method"),
+        (["--out", ""], "--out: empty"),
+    ],
+)
+def test_video_refuses_bad_arguments_before_compiling(extra, text, tmp_path, monkeypatch, capsys):
+    def no_record(*args, **kwargs):
+        raise AssertionError("compiled an episode")
+
+    monkeypatch.setattr(video, "record", no_record)
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--out", str(tmp_path / "e.mp4")]
+    with pytest.raises(SystemExit) as e:
+        cli.main([*argv, *TINY, *extra])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "Traceback" not in err
+    assert text in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_video_takes_the_free_camera_by_id(tmp_path, monkeypatch, capsys):
+    seen = {}
+    monkeypatch.setattr(video, "record", lambda task, ctrl, **kw: seen.update(kw) or 3)
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--camera", "-1", *TINY]
+    assert cli.main([*argv, "--out", str(tmp_path / "e.mp4")]) == 0
+    assert seen["camera"] == "-1" and "wrote 3 frames" in capsys.readouterr().out
+
+
+def test_an_unexpected_error_is_one_line_unless_debugging(tmp_path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("deep inside\nmore lines")
+
+    monkeypatch.setattr(report, "full_report", broken)
+    monkeypatch.delenv("INTO_BENCH_DEBUG", raising=False)
+    assert cli.main(["table", str(DATA)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "more lines" not in err
+    assert _error_line(err) == (
+        "into-bench table: error: ZeroDivisionError: deep inside (unexpected; run with "
+        "INTO_BENCH_DEBUG=1 for the traceback)"
+    )
+    monkeypatch.setenv("INTO_BENCH_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["table", str(DATA)])
+
+
+def test_resume_command():
+    argv = ["quick", "--out", "a b", "--overwrite", "--methods", "mppi[k=1]"]
+    assert cli.resume_command(argv) == "into-bench quick --out 'a b' --methods 'mppi[k=1]' --resume"
+    assert cli.resume_command(["run", "--resume"]) == "into-bench run --resume"
+    # quick starts over by default, but not with --resume.
+    args = cli.build_parser().parse_args(["quick", "--resume"])
+    assert args.overwrite is None and args.resume
+
+
+# -- never writing over what is not ours --------------------------------------------------------
+def test_table_out_writes_into_a_fifo_and_leaves_it_a_fifo(tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    # Nobody reads it: refused at once (no hang), the FIFO left as it is.
+    with pytest.raises(SystemExit) as e:
+        cli.main(["table", str(DATA), "--out", str(fifo)])
+    assert e.value.code == 2
+    assert "is a FIFO that nobody reads" in capsys.readouterr().err
+    # A reader (and a writer of ours that holds it open until the table is written, so
+    # that the reader sees the end only after the table).
+    rfd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+    hold = os.open(fifo, os.O_WRONLY)
+    os.set_blocking(rfd, True)
+    got: list[bytes] = []
+
+    def read():
+        while chunk := os.read(rfd, 1 << 16):
+            got.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert cli.main(["table", str(DATA), "--out", str(fifo)]) == 0
+    finally:
+        os.close(hold)
+        reader.join(timeout=30)
+        os.close(rfd)
+    text = capsys.readouterr().out
+    assert b"".join(got) == (text.strip() + "\n").encode()
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and sorted(tmp_path.iterdir()) == [fifo]
+
+
+def test_table_out_onto_a_character_device_writes_in_place(tmp_path, capsys):
+    """A private copy of /dev/null (where the system allows one): never the real node."""
+    node = tmp_path / "null"
+    try:
+        os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except (PermissionError, OSError) as err:
+        pytest.skip(f"cannot make a device node here: {err}")
+    rdev = os.stat(node).st_rdev
+    assert cli.main(["table", str(DATA), "--out", str(node)]) == 0
+    assert "## Table I (ours)" in capsys.readouterr().out
+    st = os.stat(node)
+    assert stat.S_ISCHR(st.st_mode) and st.st_rdev == rdev
+    assert sorted(tmp_path.iterdir()) == [node]  # no temporary file left
+
+
+def test_atomic_write_keeps_links_and_modes_and_refuses_folders(tmp_path):
+    target = tmp_path / "real.md"
+    target.write_text("old")
+    target.chmod(0o600)
+    link = tmp_path / "link.md"
+    link.symlink_to(target)
+    cli.atomic_write(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o600
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError, match="is a folder, not a file"):
+        cli.atomic_write(folder, "x")
+    assert folder.is_dir() and not list(folder.iterdir())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "link.md", "real.md"]
+
+
+# -- one folder, however spelt ------------------------------------------------------------------
+def test_two_spellings_of_one_folder_are_one_folder(tmp_path, capsys):
+    assert cli.main(["table", str(DATA)]) == 0
+    alone = capsys.readouterr().out
+    link = tmp_path / "link"
+    link.symlink_to(DATA)
+    spellings = [
+        str(DATA),
+        str(DATA) + "/",
+        os.path.relpath(DATA),
+        str(DATA / "." / "parts" / ".."),
+        str(link),
+    ]
+    assert cli.main(["table", *spellings]) == 0
+    assert capsys.readouterr().out == alone
+    # Writing the table over one of its inputs is refused, however spelt.
+    with pytest.raises(SystemExit) as e:
+        cli.main(["table", str(link) + "/", "--out", str(DATA / "results.jsonl")])
+    assert e.value.code == 2
+    assert "is an input of the table" in capsys.readouterr().err

@@ -4,6 +4,7 @@ import inspect
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import tasks
@@ -152,3 +153,66 @@ def test_the_ilqg_methods_take_a_typed_ilqg_config(method):
         factory(None, mu_init=1e-3)
     with pytest.raises(TypeError, match=f"{method}: unexpected hyperparameter 'mu_int'"):
         methods.factory_arguments(method, {"mu_int": 1e-3})
+
+
+# -- values are checked, never converted (issue 27) -----------------------------------------
+@pytest.fixture(scope="module")
+def short_cartpole():
+    return tasks.get("cartpole", horizon=4)
+
+
+@pytest.mark.parametrize(
+    "method, kwargs, match",
+    [
+        ("mppi", dict(lambda_="0.1"), r"^lambda_: expected float \| None, got '0.1' \(a string"),
+        ("into", dict(beta="1"), "^beta: expected float, got '1'"),
+        ("mppi", dict(lambda_=True), r"^lambda_: expected float \| None, got True \(a bool\)"),
+        ("mppi", dict(noise_sigma="0.25"), "^noise_sigma: expected numbers, got '0.25'"),
+        ("mppi", dict(noise_sigma=[0.1, "0.2"]), "^noise_sigma: .*which holds '0.2'"),
+        ("mppi", dict(candidates="true"), "^candidates: expected bool, got 'true'"),
+        ("into", dict(mu_init="1e-3"), "^mu_init: expected float, got '1e-3'"),
+        ("into", dict(alphas=[1.0, "0.5"]), r"^alphas: expected tuple\[float, ...\]"),
+        ("cem", dict(alpha="0.1"), "^alpha: expected float"),
+        ("ps", dict(num_samples="8"), "^num_samples: expected int, got '8'"),
+        ("gradshoot", dict(optimizer="adam"), "^optimizer: expected optax"),
+    ],
+)
+def test_a_string_or_bool_for_a_number_is_a_type_error_naming_the_key(
+    short_cartpole, method, kwargs, match
+):
+    with pytest.raises(TypeError, match=match):
+        methods.make_controller(method, short_cartpole, **kwargs)
+
+
+def test_settings_that_take_strings_and_numbers_still_pass(short_cartpole):
+    ctrl = methods.make_controller(
+        "into", short_cartpole, covariance="schur", line_search="backtracking", k=np.float32(0.5)
+    )
+    assert isinstance(ctrl, Controller)
+    assert isinstance(methods.make_controller("mppi", short_cartpole, lambda_=1), Controller)
+
+
+def test_the_factories_own_checks_refuse_strings_and_bools(short_cartpole):
+    from into_jax import checks
+
+    with pytest.raises(TypeError, match="^lambda_: expected a positive number, got the string"):
+        mppi(short_cartpole, num_samples=4, lambda_="0.1")
+    assert checks.check_number("x", np.float32(0.5)) == 0.5
+    assert checks.check_number("x", np.asarray(2)) == 2.0
+    for bad in ("0.1", b"1", True, np.bool_(False), [0.1], np.ones(2), None, {"a": 1}):
+        with pytest.raises(TypeError, match="^x: expected a number, got"):
+            checks.check_number("x", bad)
+    with pytest.raises(TypeError, match="^k: expected a number in"):
+        checks.check_unit("k", "0.5")
+    with pytest.raises(TypeError, match="^ess_target: expected a number in"):
+        checks.check_ess_target(True)
+
+
+@pytest.mark.parametrize("task", [None, "cartpole", {"defaults": {}}])
+def test_a_task_that_is_not_a_task_is_a_type_error_naming_task(task, short_cartpole):
+    with pytest.raises(TypeError, match="^task: expected an into_jax.Task"):
+        methods.make_controller("into", task)
+    with pytest.raises(TypeError, match="^task: expected an into_jax.Task"):
+        methods.hyperparameters("mppi", task)
+    with pytest.raises(TypeError, match="^method: expected a method name"):
+        methods.make_controller(["into"], short_cartpole)

@@ -192,3 +192,45 @@ def test_geometry_that_collides_unsupported_is_refused(xml, geom):
     with pytest.raises(ValueError, match="^mjcf: geoms that can collide but MJX cannot") as e:
         into_jax.make_task(xml, **_kwargs())
     assert geom in str(e.value)
+
+
+# -- values checked, not converted; success and failure alike (issue 27) ----------------------
+@pytest.mark.parametrize(
+    "over, error, match",
+    [
+        (dict(x0=[float("nan"), 0.0]), ValueError, r"^x0: must be finite"),
+        (dict(x0=[float("inf"), 0.0]), ValueError, r"^x0: must be finite"),
+        (dict(x0=[1e39, 0.0]), ValueError, r"^x0: must be finite \(in float32\)"),
+        (dict(x0=["a", "b"]), TypeError, r"^x0: expected \[2\] numbers"),
+        (dict(x0=["0.1", "0"]), TypeError, r"^x0: expected \[2\] numbers"),
+        (dict(x0=[True, False]), TypeError, r"^x0: expected \[2\] numbers"),
+        (dict(x0=None), TypeError, r"^x0: expected \[2\] numbers"),
+        (dict(goal=["a", "b"]), TypeError, r"^goal: expected \[2\] numbers"),
+        (dict(goal=[0.0, float("nan")]), ValueError, "^goal: must be finite"),
+        (dict(init_noise="0.1"), TypeError, "^init_noise: expected a number"),
+    ],
+)
+def test_bad_vectors_are_named(over, error, match):
+    with pytest.raises(error, match=match):
+        into_jax.make_task(_xml(), **_kwargs(**over))
+
+
+def _py_and(x, *features):
+    return (x[0] < 0.1) and (x[1] < 0.1)  # Python's `and` on traced arrays
+
+
+@pytest.mark.parametrize("name", ["success", "failure"])
+@pytest.mark.parametrize(
+    "fn, error, match",
+    [
+        (_py_and, ValueError, "failed when traced .*TracerBoolConversionError"),
+        (lambda x, *f: x[0] - 1.0, ValueError, "must return a bool scalar"),
+        (lambda x, *f: (x[0] > 0).astype(jnp.int32), ValueError, "must return a bool.*int32"),
+        (lambda x, *f: x > 0, ValueError, r"must return a scalar bool.*\(2,\)"),
+        ("always", TypeError, "expected a callable, got str"),
+    ],
+    ids=["not-traceable", "float", "int", "vector", "not-callable"],
+)
+def test_success_and_failure_are_checked_alike(name, fn, error, match):
+    with pytest.raises(error, match=f"^{name}: {match}"):
+        into_jax.make_task(_xml(), **_kwargs(**{name: fn}))
