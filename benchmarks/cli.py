@@ -623,7 +623,7 @@ def ablation_pairs(parser: argparse.ArgumentParser, task: str) -> PairsFn:
                 task_obj = task_registry.get(t, **task_over)
                 specs = ablation_specs(task_obj, methods, method_over.get("into", {}))
             except (ValueError, TypeError) as err:
-                parser.error(f"{t}: {err}")
+                parser.error(f"{t}: {runner.one_line(err)}")
             pairs += method_pairs(parser, [t], specs, task_over, method_over)
         return pairs
 
@@ -733,8 +733,10 @@ def cmd_plot(parser, args, argv) -> int:
     try:
         files = report.plot(records, folder)
     except ImportError as err:
-        print(f"into-bench plot: needs matplotlib (pip install matplotlib): {err}", file=sys.stderr)
-        return 1
+        raise CommandFailed(f"error: needs matplotlib (pip install matplotlib): {err}") from err
+    except OSError as err:
+        where = err.filename or folder
+        raise CommandFailed(f"error: cannot write {where}: {err.strerror or err}") from err
     for f in files:
         print(f)
     return 0

@@ -9,11 +9,14 @@ failed runs still show numbers. ``±`` is the standard deviation over episodes.
 
 from __future__ import annotations
 
+import io
 import math
 import statistics
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
+
+from benchmarks import store
 
 TASK_ORDER = ("cartpole", "finger_spinner", "push_object", "obstacle_avoidance")
 TASK_TITLES = {
@@ -527,8 +530,10 @@ def plot(records: Iterable[dict], folder: str | Path) -> list[Path]:
     def save(fig, name):
         fig.tight_layout()
         path = folder / name
-        fig.savefig(path, dpi=100)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100)
         plt.close(fig)
+        store.atomic_write(path, buf.getvalue())  # never over a folder, device or FIFO
         files.append(path)
 
     def values(task, label, field):

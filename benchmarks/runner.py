@@ -78,11 +78,32 @@ def build(pair: Pair):
     import tasks as task_registry
     from into_jax import methods
 
+    for name, value in pair.task_overrides.items():
+        found = _loose_item(value)
+        if found is not None:  # NumPy would turn ["2", true] into numbers
+            raise TypeError(
+                f"{name}: expected numbers, got {value!r:.80}, which holds {found!r} (strings "
+                "and bools are not converted)"
+            )
     key = dumps([pair.task, pair.method, pair.overrides, pair.task_overrides], sort_keys=True)
     if key not in _BUILT:
         task = task_registry.get(pair.task, **pair.task_overrides)
         _BUILT[key] = (task, methods.make_controller(pair.method, task, **pair.overrides))
     return _BUILT[key]
+
+
+def _loose_item(value: Any) -> Any:
+    """The first string or bool inside the lists and tuples of ``value`` (not ``value``
+    itself: a task's own checks name a bare one), else ``None``."""
+    if type(value) not in (list, tuple):
+        return None
+    for item in value:
+        if isinstance(item, (str, bool)):
+            return item
+        found = _loose_item(item)
+        if found is not None:
+            return found
+    return None
 
 
 def one_line(err: BaseException) -> str:

@@ -72,8 +72,9 @@ def special_kind(path: str | os.PathLike) -> str | None:
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
 
 
-def atomic_write(path: Path, text: str) -> None:
-    """Writes ``text`` to ``path``, never replacing what is not a regular file.
+def atomic_write(path: Path, text: str | bytes) -> None:
+    """Writes ``text`` (a str as UTF-8, or bytes) to ``path``, never replacing what is
+    not a regular file.
 
     * A new path or a regular file (through its symlinks: the link stays): a unique
       ``<target>.<pid>.<hex>.tmp`` beside it, then ``os.replace``, so a reader sees
@@ -87,13 +88,14 @@ def atomic_write(path: Path, text: str) -> None:
     real = Path(os.path.realpath(path))
     kind = special_kind(real)
     if kind is not None:
-        _write_in_place(path, real, kind, text)
+        _write_in_place(path, real, kind, text.encode("utf-8") if isinstance(text, str) else text)
         return
+    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     real.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_name(real)
     try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(tmp, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         with contextlib.suppress(FileNotFoundError):
@@ -104,11 +106,11 @@ def atomic_write(path: Path, text: str) -> None:
         raise
 
 
-def _write_in_place(path: Path, real: Path, kind: str, text: str) -> None:
+def _write_in_place(path: Path, real: Path, kind: str, data: bytes) -> None:
     """:func:`atomic_write` onto a character device or FIFO; other kinds are refused."""
     if kind == "a character device":
-        with open(real, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(real, "wb") as f:
+            f.write(data)
         return
     if kind != "a FIFO":
         code = errno.EISDIR if kind == "a folder" else errno.EINVAL
@@ -122,7 +124,7 @@ def _write_in_place(path: Path, real: Path, kind: str, text: str) -> None:
         raise
     try:
         os.set_blocking(fd, True)
-        data = text.encode("utf-8")
+        data = bytes(data)
         while data:
             data = data[os.write(fd, data) :]
     finally:

@@ -654,6 +654,14 @@ ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
             ["mppi.lambda_ is already set by --set 'mppi.lambda_=0.1'"],
         ),
         ([*ONE, "--methods", "mppi", "--set", "task.horizon=0"], ["horizon: must be an integer"]),
+        (
+            [*ONE, "--methods", "mppi", "--set", 'task.Q=["2",2,0,0]'],
+            ["Q: expected numbers, got ['2', 2, 0, 0], which holds '2'"],
+        ),
+        (
+            ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--out", ""],
+            ["--out: empty"],
+        ),
     ],
     ids=[
         "unknown-task",
@@ -666,22 +674,25 @@ ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
         "key-twice-in-label",
         "key-twice-in-set",
         "bad-task-value",
+        "string-in-task-list",
+        "empty-out",
     ],
 )
 def test_a_refused_run_creates_nothing(argv, texts, tmp_path, monkeypatch, capsys):
     calls = _fake_pairs(monkeypatch)
     empty = tmp_path / "empty"  # an existing folder gets nothing either (no lock file)
     empty.mkdir()
+    monkeypatch.chdir(tmp_path)  # (where an empty --out would have written)
     for out in (tmp_path / "new" / "out", empty):
         with pytest.raises(SystemExit) as e:
-            cli.main(["run", *argv, "--out", str(out)])
+            cli.main(["run", *argv, "--out", str(out)][: None if "--out" not in argv else -2])
         err = capsys.readouterr().err
         assert e.value.code == 2 and "Traceback" not in err
         errors = [line for line in err.splitlines() if ": error: " in line]
         assert len(errors) == 1, err
         for text in texts:
             assert text in errors[0], errors[0]
-    assert not (tmp_path / "new").exists() and not list(empty.iterdir())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty"] and not list(empty.iterdir())
     assert calls == []
 
 
@@ -829,6 +840,18 @@ def test_table_out_onto_a_character_device_writes_in_place(tmp_path, capsys):
     st = os.stat(node)
     assert stat.S_ISCHR(st.st_mode) and st.st_rdev == rdev
     assert sorted(tmp_path.iterdir()) == [node]  # no temporary file left
+
+
+def test_plot_leaves_a_fifo_in_its_folder_as_it_is(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    os.mkfifo(tmp_path / "cost.png")  # nobody reads it
+    assert cli.main(["plot", str(DATA), "--out", str(tmp_path)]) == 1
+    line = _error_line(capsys.readouterr().err)
+    assert line == (
+        f"into-bench plot: error: cannot write {tmp_path / 'cost.png'}: is a FIFO that nobody "
+        "reads (left as it is)"
+    )
+    assert stat.S_ISFIFO(os.stat(tmp_path / "cost.png").st_mode)
 
 
 def test_atomic_write_keeps_links_and_modes_and_refuses_folders(tmp_path):
