@@ -134,7 +134,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import runner
+from benchmarks import runner, spec
 from benchmarks.runner import (  # re-exported (tests and older scripts use cli.NAME)
     RunOptions,
     build,
@@ -287,6 +287,19 @@ def seed_int(text: str) -> int:
     return value
 
 
+# More calls than this only repeat the median (and the keys of a huge count fill memory).
+MAX_STEP_TIMING_CALLS = 100_000
+
+
+def step_calls(text: str) -> int:
+    value = nonneg_int(text)
+    if value > MAX_STEP_TIMING_CALLS:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer in 0..{MAX_STEP_TIMING_CALLS}, got {value}"
+        )
+    return value
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -347,7 +360,7 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
     p.add_argument("--label", help="run label for the manifest (default: cpu / gpu)")
     p.add_argument(
         "--step-timing-calls",
-        type=nonneg_int,
+        type=step_calls,
         default=20,
         help="calls of a jitted MPC step to time (median); 0 skips it",
     )
@@ -430,13 +443,19 @@ def build_parser() -> argparse.ArgumentParser:
     _common_run_args(p, seeds_default=None)
     p.set_defaults(batch_variants=True)  # all variants of the task in one program
 
+    _exit_help = dict(epilog=EXIT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p = sub.add_parser(
-        "table", help="markdown Table I of DIR (or of several DIRs together) beside the paper's"
+        "table",
+        help="markdown Table I of DIR (or of several DIRs together) beside the paper's",
+        **_exit_help,
     )
     p.add_argument("dir", nargs="+", help="results folder(s); episodes may not repeat across them")
-    p.add_argument("--out", help="also write the markdown to this file")
+    p.add_argument(
+        "--out",
+        help="also write the markdown to this file (a device or FIFO is written in place)",
+    )
 
-    p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)")
+    p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)", **_exit_help)
     p.add_argument("dir")
     p.add_argument("--out", help="folder for the PNGs (default DIR/plots)")
 
@@ -791,6 +810,21 @@ def cmd_video(parser, args, argv) -> int:
     except (ValueError, TypeError) as err:
         parser.error(f"{args.task} / {args.method}: {runner.one_line(err)}")
     check_camera(parser, task, args.camera)  # before the episode's compile
+    import jax
+
+    steps = args.steps or task.episode_steps
+    hyper = spec.effective_hyperparameters(args.method, task, pair.overrides)
+    problem = spec.memory_problem(task, hyper, 1, jax.devices()[0], episode_steps=steps)
+    if problem:
+        parser.error(f"{args.task} / {args.method} (--steps {steps}): {problem}")
+    frames = video.frame_count(steps, args.every) * args.width * args.height * 3
+    host = spec.host_memory()
+    if host is not None and frames > host:
+        parser.error(
+            f"--steps {steps} --every {args.every} --width {args.width} --height "
+            f"{args.height}: the frames need {spec.format_bytes(frames)} ({frames} bytes), more "
+            f"than the host's {spec.format_bytes(host)}; render fewer or smaller frames"
+        )
     try:
         n = video.record(
             task,

@@ -120,28 +120,21 @@ def validate_pairs(
 
     With ``devices`` (the seeds are split over them), a pair whose
     :func:`benchmarks.spec.memory_estimate` exceeds the first device's memory
-    (:func:`benchmarks.spec.device_memory`) exits 2 too, naming ``num_samples``,
-    before anything is compiled.
+    (:func:`benchmarks.spec.memory_problem`) exits 2 too, naming the setting to lower
+    (``num_samples``, the episode budget) and the bytes, before anything is compiled.
     """
     settings = {}
-    limit, where = spec.device_memory(devices[0]) if devices else (None, "")
     per_device = -(-len(seeds) // len(devices)) if devices else len(seeds)
     for pair in pairs:
         try:
             task, _ = build(pair)
         except (ValueError, TypeError) as err:
             parser.error(f"{pair.task} / {pair.label}: {one_line(err)}")
-        hyper = spec.effective_hyperparameters(pair.method, task, pair.overrides)
-        need = spec.memory_estimate(task, hyper, per_device)
-        if limit is not None and need > limit:
-            k = hyper.get("num_samples")
-            parser.error(
-                f"{pair.task} / {pair.label}: num_samples={k} with {per_device} seeds per "
-                f"device needs at least {spec.format_bytes(need)} ({need} bytes: K x T x "
-                f"(nx + nu + nf) x 4 bytes x seeds = {k} x {task.horizon} x "
-                f"{task.nx + task.nu + int(sum(task.feature_shape))} x 4 x {per_device}), more "
-                f"than the {spec.format_bytes(limit)} of {where}; lower num_samples or --seeds"
-            )
+        if devices:
+            hyper = spec.effective_hyperparameters(pair.method, task, pair.overrides)
+            problem = spec.memory_problem(task, hyper, per_device, devices[0])
+            if problem:
+                parser.error(f"{pair.task} / {pair.label}: {problem}")
         settings[pair.key] = pair_settings(pair, task, seeds)
     names = [p.part_name for p in pairs]
     if len(set(names)) != len(names):

@@ -399,38 +399,95 @@ def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
 SEED_MAX = 2**32 - 1
 
 
-def memory_estimate(task, hyperparameters: dict[str, Any], seeds_per_device: int) -> int:
-    """A rough lower bound, in bytes, of the device memory one pair's episode program
-    needs: one sampled trajectory per sample and seed, in float32,
+def memory_terms(
+    task, hyperparameters: dict[str, Any], seeds_per_device: int, episode_steps: int | None = None
+) -> tuple[int, int]:
+    """Rough lower bounds, in bytes, of the device memory one pair's episode program
+    needs, as ``(samples, episodes)``: one sampled trajectory per sample and seed, and
+    each seed's recorded episode, in float32::
 
-        bytes = K x T x (nx + nu + nf) x 4 x seeds_per_device
+        samples  = seeds x 4 x K x T x (nx + nu + nf)
+        episodes = seeds x 4 x E x (nx + nu + 1)
 
-    with ``K = num_samples`` (1 for a method without samples), ``T`` the horizon and
-    ``nf`` the task's contact features. A compiled program holds more than this (the
-    rollouts' intermediates, iLQG's derivatives): it is meant to refuse only sizes that
-    cannot fit, never a run that would.
+    with ``K = num_samples`` (1 for a method without samples), ``T`` the horizon,
+    ``nf`` the task's contact features and ``E`` the episode budget (default
+    ``task.episode_steps``; the states, controls and costs of every step). A compiled
+    program holds more (the rollouts' intermediates, iLQG's derivatives): the bound
+    is meant to refuse only sizes that cannot fit, never a run that would.
     """
     k = hyperparameters.get("num_samples")
     k = k if isinstance(k, int) and not isinstance(k, bool) and k > 0 else 1
     nf = int(math.prod(getattr(task, "feature_shape", (0,))))
-    return k * int(task.horizon) * (int(task.nx) + int(task.nu) + nf) * 4 * int(seeds_per_device)
+    e = int(task.episode_steps if episode_steps is None else episode_steps)
+    seeds = int(seeds_per_device)
+    samples = seeds * 4 * k * int(task.horizon) * (int(task.nx) + int(task.nu) + nf)
+    return samples, seeds * 4 * e * (int(task.nx) + int(task.nu) + 1)
+
+
+def memory_estimate(
+    task, hyperparameters: dict[str, Any], seeds_per_device: int, episode_steps: int | None = None
+) -> int:
+    """The sum of :func:`memory_terms`: a lower bound, in bytes, of one pair's program."""
+    return sum(memory_terms(task, hyperparameters, seeds_per_device, episode_steps))
+
+
+def memory_problem(
+    task,
+    hyperparameters: dict[str, Any],
+    seeds_per_device: int,
+    device,
+    episode_steps: int | None = None,
+) -> str | None:
+    """Why the program cannot fit ``device``'s memory (:func:`device_memory`), naming
+    the setting to lower and the bytes needed; ``None`` where it may fit (or the
+    memory is unknown)."""
+    limit, where = device_memory(device)
+    samples, episodes = memory_terms(task, hyperparameters, seeds_per_device, episode_steps)
+    if limit is None or samples + episodes <= limit:
+        return None
+    k = hyperparameters.get("num_samples")
+    e = task.episode_steps if episode_steps is None else episode_steps
+    if samples >= episodes:
+        what = f"num_samples={k} (with {seeds_per_device} seeds per device)"
+        formula = (
+            f"samples: seeds x 4 bytes x K x T x (nx + nu + nf) = {seeds_per_device} x 4 x "
+            f"{k} x {task.horizon} x {task.nx + task.nu + int(math.prod(task.feature_shape))}"
+        )
+        fix = "lower num_samples or the seeds"
+    else:
+        what = f"an episode budget of {e} steps (with {seeds_per_device} seeds per device)"
+        formula = (
+            f"episodes: seeds x 4 bytes x E x (nx + nu + 1) = {seeds_per_device} x 4 x {e} x "
+            f"{task.nx + task.nu + 1}"
+        )
+        fix = "lower the episode budget or the seeds"
+    return (
+        f"{what} needs at least {format_bytes(samples + episodes)} ({samples + episodes} bytes; "
+        f"{formula}), more than the {format_bytes(limit)} of {where}; {fix}"
+    )
+
+
+def host_memory() -> int | None:
+    """The host's physical memory in bytes (``None`` where unknown)."""
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
 
 
 def device_memory(device) -> tuple[int | None, str]:
     """``(bytes, what)``: the memory JAX reports for ``device`` (``bytes_limit``), else
-    the host's physical memory; ``(None, ...)`` where neither is known."""
-    import os
-
+    the host's physical memory (:func:`host_memory`); ``(None, ...)`` where neither is
+    known."""
     try:
         stats = device.memory_stats()
     except Exception:  # noqa: BLE001 - backends without memory statistics raise
         stats = None
     if stats and stats.get("bytes_limit"):
         return int(stats["bytes_limit"]), f"{device.device_kind} ({device})"
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"), "the host's memory"
-    except (AttributeError, ValueError, OSError):
-        return None, "unknown"
+    return host_memory(), "the host's memory"
 
 
 def format_bytes(n: float) -> str:

@@ -91,7 +91,7 @@ def atomic_write(path: Path, text: str | bytes) -> None:
         _write_in_place(path, real, kind, text.encode("utf-8") if isinstance(text, str) else text)
         return
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-    real.parent.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)  # (not a dangling link's target's)
     tmp = tmp_name(real)
     try:
         with open(tmp, "wb") as f:
@@ -414,6 +414,10 @@ def finished_pairs(
     done: set[str] = set()
     if parts.is_dir():
         existing = {p.name for p in parts.glob("*.jsonl")}
+        for name in sorted(existing):
+            if not (parts / name).is_file():
+                kind = special_kind(parts / name) or "a broken link"
+                parser.error(f"--out {out}: {parts / name} is {kind}, not a file; move it away")
         if existing and not (resume or overwrite):
             parser.error(
                 f"--out {out}: already holds results; pass --resume to continue it or "
@@ -428,7 +432,7 @@ def finished_pairs(
             if resume and pair.part_name in existing:
                 try:
                     recs = read_jsonl(parts / pair.part_name)
-                except (JsonlError, UnicodeDecodeError) as err:
+                except (JsonlError, UnicodeDecodeError, OSError) as err:
                     parser.error(
                         f"--resume: {err}; delete that part file to rerun its pair, or pass "
                         "--overwrite (instead of --resume) to start the folder over"

@@ -662,6 +662,11 @@ ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
             ["--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--out", ""],
             ["--out: empty"],
         ),
+        (
+            [*ONE, "--methods", "mppi", "--set", "task.horizon=5", "--episode-steps", str(10**12)],
+            [f"an episode budget of {10**12} steps", "lower the episode budget"],
+        ),
+        ([*ONE, "--methods", "mppi", "--step-timing-calls", "1000000"], ["0..100000"]),
     ],
     ids=[
         "unknown-task",
@@ -676,6 +681,8 @@ ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
         "bad-task-value",
         "string-in-task-list",
         "empty-out",
+        "memory-episodes",
+        "step-timing-calls",
     ],
 )
 def test_a_refused_run_creates_nothing(argv, texts, tmp_path, monkeypatch, capsys):
@@ -700,7 +707,9 @@ def _no_space(*args, **kwargs):
     raise OSError(errno.ENOSPC, "No space left on device")
 
 
-@pytest.mark.parametrize("problem", ["parts-is-a-file", "results-is-a-fifo", "disk-full", "lock"])
+@pytest.mark.parametrize(
+    "problem", ["parts-is-a-file", "results-is-a-fifo", "part-is-a-folder", "disk-full", "lock"]
+)
 def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monkeypatch, capsys):
     calls = _fake_pairs(monkeypatch)
     out = tmp_path / "o"
@@ -708,6 +717,7 @@ def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monke
     texts = {
         "parts-is-a-file": "parts is a file, not a folder",
         "results-is-a-fifo": "results.jsonl is a FIFO, not a file",
+        "part-is-a-folder": "cartpole__mppi.jsonl is a folder, not a file",
         "disk-full": "bytes free (a full disk)",
         "lock": "cannot write the lock file",
     }
@@ -715,6 +725,8 @@ def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monke
         (out / "parts").write_text("x")
     elif problem == "results-is-a-fifo":
         os.mkfifo(out / "results.jsonl")
+    elif problem == "part-is-a-folder":
+        (out / "parts" / "cartpole__mppi.jsonl").mkdir(parents=True)
     elif problem == "disk-full":
         monkeypatch.setattr(store.shutil, "disk_usage", lambda p: SimpleNamespace(free=0))
     else:  # the lock file cannot be written: a full disk
@@ -742,6 +754,8 @@ def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monke
         (["--camera", "nosuch"], "--camera 'nosuch': the cartpole model has no such camera; "),
         (["--camera", "3"], "allowed: -1 (the free camera)"),
         (["--set", "into.k=0.5"], "--set into.*: method 'into' is not --method"),
+        (["--steps", str(10**12)], f"an episode budget of {10**12} steps"),
+        (["--steps", str(10**6), "--width", "4000", "--height", "4000"], "the frames need"),
         (["--out", ""], "--out: empty"),
     ],
 )
