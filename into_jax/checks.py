@@ -71,6 +71,34 @@ def check_number(name: str, value: Any, expected: str = "a number") -> float:
     raise TypeError(f"{name}: expected {expected}, got {value!r:.80}")
 
 
+def check_numbers(name: str, value: Any, expected: str = "numbers") -> np.ndarray:
+    """An array of real numbers as float64 (any shape; the caller checks it): ints and
+    floats only, where NumPy would also convert strings (``["0.1"]``), bools and
+    objects.
+
+    Raises:
+      TypeError: ``value`` is traced, does not convert, or holds something else.
+
+    Examples:
+      >>> from into_jax.checks import check_numbers
+      >>> check_numbers("x0", [1, 2.5])
+      array([1. , 2.5])
+      >>> check_numbers("x0", ["0", "1"], "[2] numbers")
+      Traceback (most recent call last):
+      ...
+      TypeError: x0: expected [2] numbers, got ['0', '1'] (dtype <U1)
+    """
+    if is_traced(value):
+        raise TypeError(f"{name}: expected {expected}, got a traced array (a concrete one here)")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name}: expected {expected}, got {value!r:.120}") from err
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name}: expected {expected}, got {value!r:.120} (dtype {arr.dtype})")
+    return arr.astype(np.float64)
+
+
 def check_positive(name: str, value: Any) -> float:
     """A finite number > 0, as a float; a traced value (inside ``jit``) passes as is.
 

@@ -34,6 +34,7 @@ import numpy as np
 from mujoco import mjx
 
 from into_jax import dynamics
+from into_jax.checks import check_numbers
 
 RunningCost = Callable[[jax.Array, jax.Array], jax.Array]
 TerminalCost = Callable[[jax.Array], jax.Array]
@@ -185,20 +186,6 @@ def _check_bool_fn(fn: Callable, name: str, example: str, *args: jax.ShapeDtypeS
         )
 
 
-def _numbers(value: Any, arg: str, expected: str) -> np.ndarray:
-    """``value`` as a float64 array; ``TypeError`` naming ``arg`` unless it holds numbers
-    only (ints or floats: no strings, bools or objects, which NumPy would convert)."""
-    if isinstance(value, jax.core.Tracer):
-        raise TypeError(f"{arg}: expected {expected}, got a traced array (build tasks outside jit)")
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{arg}: expected {expected}, got {value!r:.120}") from err
-    if arr.dtype.kind not in "iuf":
-        raise TypeError(f"{arg}: expected {expected}, got {value!r:.120} (dtype {arr.dtype})")
-    return arr.astype(np.float64)
-
-
 def _resolve_rk4_stages(rk4_stages: Any, mj_model: mujoco.MjModel) -> str:
     """``"rolled"`` or ``"unrolled"`` for the ``rk4_stages`` argument (see :class:`Task`)."""
     choices = ("auto", "rolled", "unrolled")
@@ -325,7 +312,7 @@ class Task:
 
         self.x0 = self._vector(x0, "x0")
         self.goal = None if goal is None else self._vector(goal, "goal")
-        noise = _numbers(init_noise, "init_noise", f"a number or [{self.nx}] numbers")
+        noise = check_numbers("init_noise", init_noise, f"a number or [{self.nx}] numbers")
         if noise.ndim > 1 or noise.size not in (1, self.nx):
             raise ValueError(
                 f"init_noise: expected a number or shape ({self.nx},), got {noise.shape}"
@@ -359,7 +346,7 @@ class Task:
         self._check_functions()
 
     def _vector(self, value: Any, arg: str) -> jax.Array:
-        arr = _numbers(value, arg, f"[{self.nx}] numbers (nq+nv+na)")
+        arr = check_numbers(arg, value, f"[{self.nx}] numbers (nq+nv+na)")
         if arr.shape != (self.nx,):
             raise ValueError(f"{arg}: expected shape ({self.nx},) = nq+nv+na, got {arr.shape}")
         with np.errstate(over="ignore"):  # a value beyond float32 becomes inf: refused
