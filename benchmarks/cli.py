@@ -500,8 +500,8 @@ def resume_command(argv: Sequence[str]) -> str:
 
 
 def _kept(out: Path, pairs: Sequence[Pair] | None) -> str:
-    """``"kept 2 of 3 finished parts in DIR/parts (a.jsonl, b.jsonl)"``, or what the
-    folder holds where the pairs are not known yet."""
+    """``"2 of 3 parts are in DIR/parts (a.jsonl, b.jsonl)"``, or that nothing was
+    written where the run had not begun."""
     if pairs is None or not out.is_dir():
         return f"nothing was written to {out}" if not out.exists() else f"{out} is unchanged"
     names = kept_parts(out, pairs)
@@ -744,9 +744,9 @@ def cmd_table(parser, args, argv) -> int:
 def cmd_plot(parser, args, argv) -> int:
     from benchmarks import report
 
-    if args.out is not None:
-        make_out_dir(parser, args.out, "--out")  # an empty --out exits 2
-    records, _ = load_results(parser, args.dir)
+    if args.out is not None and not args.out.strip():
+        parser.error("--out: empty; give a folder name")
+    records, _ = load_results(parser, args.dir)  # before the folder is made
     folder = Path(args.out) if args.out is not None else Path(args.dir) / "plots"
     make_out_dir(parser, str(folder), "--out" if args.out is not None else "DIR")
     try:

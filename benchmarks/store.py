@@ -315,11 +315,11 @@ class FolderLock:
     """An exclusive ``fcntl.flock`` on ``out/.into-bench.lock`` for a whole run, taken
     in two steps so that a refused run creates nothing.
 
-    Entering takes the lock file where it already exists (creating nothing): exit 2
-    with "OUT is in use by pid N" when another process holds it, before any task is
-    built. :meth:`acquire`, once everything is checked, creates the folder and the
-    lock file where missing, takes the lock (if not yet held) and writes our pid into
-    it. Leaving releases it.
+    Entering takes the lock file where it already exists (creating nothing; our pid
+    goes into it): exit 2 with "OUT is in use by pid N" when another process holds
+    it, before any task is built. :meth:`acquire`, once everything is checked,
+    creates the folder and the lock file where missing and takes the lock (if not yet
+    held). Leaving releases it.
     """
 
     def __init__(self, parser, out: Path, flag: str = "--out"):
@@ -343,14 +343,6 @@ class FolderLock:
         if self._fd is None:
             make_out_dir(self.parser, str(self.out), self.flag)
             self._take(os.O_RDWR | os.O_CREAT)
-        try:
-            os.ftruncate(self._fd, 0)
-            os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
-        except OSError as err:
-            self.parser.error(
-                f"{self.flag} {self.out}: cannot write the lock file {self.path}: "
-                f"{err.strerror or err}"
-            )
         self.acquired = True
         return self.path
 
@@ -379,6 +371,14 @@ class FolderLock:
                 f"{self.flag} {self.out}: cannot lock {self.path}: {err.strerror or err}"
             )
         self._fd = fd
+        try:  # the owner's pid, for the message of a second run
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as err:
+            self.parser.error(
+                f"{self.flag} {self.out}: cannot write the lock file {self.path}: "
+                f"{err.strerror or err}"
+            )
 
 
 @contextlib.contextmanager

@@ -1,4 +1,6 @@
-"""Tests of ``into-bench`` (benchmarks.cli): run, resume, table, plot, video, bad args.
+"""Tests of ``into-bench`` (benchmarks.cli): run, resume, table, plot, video, bad args,
+and errors after validation (one line, nothing lost, nothing created by a refused run,
+special files left alone, one folder however spelt).
 
 Everything calls ``benchmarks.cli.main`` in-process so that traced and compiled
 programs are shared between tests (tracing MJX costs far more than compiling it).
