@@ -157,15 +157,24 @@ def parse_sets(
 ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """``["into.lambda_=0.2", "task.costs=authors"]`` -> (task overrides, method overrides).
 
-    Values follow :func:`parse_value`; a bad one exits 2 naming the item.
+    Values follow :func:`parse_value`; a bad one exits 2 naming the item, and so does a
+    ``scope.key`` given twice (even with the same value).
     """
     task_over: dict[str, Any] = {}
     method_over: dict[str, dict[str, Any]] = {}
+    seen: dict[str, str] = {}
     for item in items or ():
         target, sep, raw = item.partition("=")
         scope, dot, key = target.strip().partition(".")
+        scope, key = scope.strip(), key.strip()
         if not sep or not dot or not key:
             parser.error(f"--set {item!r}: expected method.key=value or task.key=value")
+        name = f"{scope}.{key}"
+        if name in seen:
+            parser.error(
+                f"--set {item!r}: {name} is already set by --set {seen[name]!r}; give each key once"
+            )
+        seen[name] = item
         if scope != "task" and scope not in method_names:
             parser.error(
                 f"--set {item!r}: unknown scope {scope!r}; use 'task' or one of "
@@ -201,7 +210,7 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
 
     Values follow :func:`parse_value` (JSON, or a bare word as a string; a bad one exits
     2 naming the item). A bare item without ``=`` names a preset: ``into[paper]`` ->
-    ``{"preset": "paper"}``.
+    ``{"preset": "paper"}``. A key given twice (or two presets) exits 2.
     """
     m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*)(?:\[(.*)\])?", spec)
     if not m:
@@ -213,6 +222,12 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
     for item in split_methods(body or ""):
         key, sep, raw = item.partition("=")
         key = key.strip()
+        twice = "preset" if not sep else key
+        if twice in overrides:
+            parser.error(
+                f"--methods {spec!r}: {twice} is given twice; give each key (and at most one "
+                "preset) once"
+            )
         if not sep and _BARE.match(key):
             # A bare word names a preset: into[paper], into[recommended].
             from into_jax import methods
@@ -383,3 +398,110 @@ def ablation_specs(task, methods, base: dict[str, Any]) -> list[str]:
             seen.append(full)
             specs.append(label)
     return specs
+
+
+# --------------------------------------------------------------------------------------
+# Bounds checked before anything is compiled
+# --------------------------------------------------------------------------------------
+# Seeds become uint32 PRNG keys (into_jax.mpc.seed_inputs).
+SEED_MAX = 2**32 - 1
+
+
+def memory_terms(
+    task, hyperparameters: dict[str, Any], seeds_per_device: int, episode_steps: int | None = None
+) -> tuple[int, int]:
+    """Rough lower bounds, in bytes, of the device memory one pair's episode program
+    needs, as ``(samples, episodes)``: one sampled trajectory per sample and seed, and
+    each seed's recorded episode, in float32::
+
+        samples  = seeds x 4 x K x T x (nx + nu + nf)
+        episodes = seeds x 4 x E x (nx + nu + 1)
+
+    with ``K = num_samples`` (1 for a method without samples), ``T`` the horizon,
+    ``nf`` the task's contact features and ``E`` the episode budget (default
+    ``task.episode_steps``; the states, controls and costs of every step). A compiled
+    program holds more (the rollouts' intermediates, iLQG's derivatives): the bound
+    is meant to refuse only sizes that cannot fit, never a run that would.
+    """
+    k = hyperparameters.get("num_samples")
+    k = k if isinstance(k, int) and not isinstance(k, bool) and k > 0 else 1
+    nf = int(math.prod(getattr(task, "feature_shape", (0,))))
+    e = int(task.episode_steps if episode_steps is None else episode_steps)
+    seeds = int(seeds_per_device)
+    samples = seeds * 4 * k * int(task.horizon) * (int(task.nx) + int(task.nu) + nf)
+    return samples, seeds * 4 * e * (int(task.nx) + int(task.nu) + 1)
+
+
+def memory_estimate(
+    task, hyperparameters: dict[str, Any], seeds_per_device: int, episode_steps: int | None = None
+) -> int:
+    """The sum of :func:`memory_terms`: a lower bound, in bytes, of one pair's program."""
+    return sum(memory_terms(task, hyperparameters, seeds_per_device, episode_steps))
+
+
+def memory_problem(
+    task,
+    hyperparameters: dict[str, Any],
+    seeds_per_device: int,
+    device,
+    episode_steps: int | None = None,
+) -> str | None:
+    """Why the program cannot fit ``device``'s memory (:func:`device_memory`), naming
+    the setting to lower and the bytes needed; ``None`` where it may fit (or the
+    memory is unknown)."""
+    limit, where = device_memory(device)
+    samples, episodes = memory_terms(task, hyperparameters, seeds_per_device, episode_steps)
+    if limit is None or samples + episodes <= limit:
+        return None
+    k = hyperparameters.get("num_samples")
+    e = task.episode_steps if episode_steps is None else episode_steps
+    if samples >= episodes:
+        what = f"num_samples={k} (with {seeds_per_device} seeds per device)"
+        formula = (
+            f"samples: seeds x 4 bytes x K x T x (nx + nu + nf) = {seeds_per_device} x 4 x "
+            f"{k} x {task.horizon} x {task.nx + task.nu + int(math.prod(task.feature_shape))}"
+        )
+        fix = "lower num_samples or the seeds"
+    else:
+        what = f"an episode budget of {e} steps (with {seeds_per_device} seeds per device)"
+        formula = (
+            f"episodes: seeds x 4 bytes x E x (nx + nu + 1) = {seeds_per_device} x 4 x {e} x "
+            f"{task.nx + task.nu + 1}"
+        )
+        fix = "lower the episode budget or the seeds"
+    return (
+        f"{what} needs at least {format_bytes(samples + episodes)} ({samples + episodes} bytes; "
+        f"{formula}), more than the {format_bytes(limit)} of {where}; {fix}"
+    )
+
+
+def host_memory() -> int | None:
+    """The host's physical memory in bytes (``None`` where unknown)."""
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def device_memory(device) -> tuple[int | None, str]:
+    """``(bytes, what)``: the memory JAX reports for ``device`` (``bytes_limit``), else
+    the host's physical memory (:func:`host_memory`); ``(None, ...)`` where neither is
+    known."""
+    try:
+        stats = device.memory_stats()
+    except Exception:  # noqa: BLE001 - backends without memory statistics raise
+        stats = None
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"]), f"{device.device_kind} ({device})"
+    return host_memory(), "the host's memory"
+
+
+def format_bytes(n: float) -> str:
+    """``1.5e12`` -> ``"1.5 TB"`` (powers of 1000)."""
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if abs(n) < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    raise AssertionError("unreachable")
