@@ -589,13 +589,19 @@ def run_group(
 def weight_diagnostics(diag, i: int, n: int) -> dict[str, float | None]:
     """Episode ``i``'s weight diagnostics over its ``n`` executed steps (None for a
     controller without weights): the fraction of greedy steps (the cheapest sample
-    got the largest weight), the median ESS, and the medians of log10 of the spread
-    of ``S/lambda`` and of the KL terms over the samples."""
+    got the largest weight), the median ESS, the medians of log10 of the spread of
+    ``S/lambda`` and of the KL terms over the samples; who decided: the fraction of
+    steps whose heaviest sample was the previous-plan candidate, the ``u_iLQG``
+    candidate, a sample from ``q`` or from ``C``, the fraction where the KL and
+    proposal terms moved the pick off ``argmin S``, the median share of the
+    log-weights' spread from those terms, and the median ``beta`` used."""
     import numpy as np
 
     ess = np.asarray(diag.ess[i][:n], np.float64)
+    keys = ("greedy_frac", "ess_median", "log10_cost_range", "log10_prior_range")
+    keys += tuple(f"won_by_{k}_frac" for k in WINNER_KINDS)
+    keys += ("pick_changed_frac", "kl_share_median", "beta_median")
     if n == 0 or not np.any(np.isfinite(ess)):
-        keys = ("greedy_frac", "ess_median", "log10_cost_range", "log10_prior_range")
         return dict.fromkeys(keys)
 
     def log10_median(values):
@@ -603,12 +609,28 @@ def weight_diagnostics(diag, i: int, n: int) -> dict[str, float | None]:
         v = v[np.isfinite(v)]
         return float(np.median(np.log10(np.maximum(v, 1e-30)))) if v.size else None
 
-    return dict(
+    def median(values):
+        v = np.asarray(values[i][:n], np.float64)
+        v = v[np.isfinite(v)]
+        return float(np.median(v)) if v.size else None
+
+    kinds = np.asarray(diag.winner_kind[i][:n])
+    out = dict(
         greedy_frac=float(np.mean(np.asarray(diag.greedy[i][:n]))),
         ess_median=float(np.nanmedian(ess)),
         log10_cost_range=log10_median(diag.cost_range),
         log10_prior_range=log10_median(diag.prior_range),
     )
+    for code, name in enumerate(WINNER_KINDS):
+        out[f"won_by_{name}_frac"] = float(np.mean(kinds == code))
+    out["pick_changed_frac"] = float(np.mean(np.asarray(diag.pick_changed[i][:n])))
+    out["kl_share_median"] = median(diag.kl_share)
+    out["beta_median"] = median(diag.beta)
+    return out
+
+
+# The kinds of sample slot (into_jax.sampler.KIND_NAMES), as the records name them.
+WINNER_KINDS = ("previous", "ilqg", "q", "c")
 
 
 def default_label() -> str:

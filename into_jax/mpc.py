@@ -33,25 +33,63 @@ class StepDiagnostics(NamedTuple):
       ess: effective sample size of the step's weights.
       cost_range: ``(max S - min S) / lambda`` over the samples (log-weight units).
       prior_range: spread of the Gaussian (KL) terms of ``log w`` over the samples.
+      winner_kind: the kind of the heaviest sample (``into_jax.sampler.KIND_*``: 0 the
+        previous-plan candidate, 1 the ``u_iLQG`` candidate, 2 a sample from ``q``, 3
+        a sample from ``C``); -1 where the step reported none.
+      pick_changed: the Gaussian (KL, proposal) terms moved the pick off ``argmin S``.
+      kl_share: their share of the log-weights' spread (``Decision.kl_share``).
+      beta: the ``beta`` of the iLQG term used (NaN without one).
     """
 
     greedy: jax.Array
     ess: jax.Array
     cost_range: jax.Array
     prior_range: jax.Array
+    winner_kind: jax.Array
+    pick_changed: jax.Array
+    kl_share: jax.Array
+    beta: jax.Array
 
 
 def step_diagnostics(info: Any, dtype: Any) -> StepDiagnostics:
     """The :class:`StepDiagnostics` row of one step's controller ``info``."""
     d = getattr(info, "diagnostics", None)
-    nan = jnp.full((), jnp.nan, dtype)
+    none = empty_step_diagnostics(dtype)
     if d is None:
-        return StepDiagnostics(greedy=jnp.zeros((), bool), ess=nan, cost_range=nan, prior_range=nan)
-    return StepDiagnostics(
+        return none
+    decision = getattr(info, "decision", None)
+    ess = jnp.asarray(info.ess, dtype)
+    reported = jnp.isfinite(ess)  # the iLQG variant of a batch reports no weights
+    row = none._replace(
         greedy=jnp.asarray(d.greedy, bool),
-        ess=jnp.asarray(info.ess, dtype),
+        ess=ess,
         cost_range=jnp.asarray(d.cost_range, dtype),
         prior_range=jnp.asarray(d.prior_range, dtype),
+    )
+    if decision is not None:
+        row = row._replace(
+            winner_kind=jnp.where(reported, decision.winner_kind, -1).astype(jnp.int32),
+            pick_changed=jnp.asarray(decision.pick_changed, bool) & reported,
+            kl_share=jnp.where(reported, decision.kl_share, jnp.nan).astype(dtype),
+        )
+    beta = getattr(info, "beta", None)
+    if beta is not None and getattr(info, "ilqg", None) is not None:
+        row = row._replace(beta=jnp.where(reported, beta, jnp.nan).astype(dtype))
+    return row
+
+
+def empty_step_diagnostics(dtype: Any, shape: tuple[int, ...] = ()) -> StepDiagnostics:
+    """A :class:`StepDiagnostics` that reports nothing (NaN, false, -1), of ``shape``."""
+    nan = jnp.full(shape, jnp.nan, dtype)
+    return StepDiagnostics(
+        greedy=jnp.zeros(shape, bool),
+        ess=nan,
+        cost_range=nan,
+        prior_range=nan,
+        winner_kind=jnp.full(shape, -1, jnp.int32),
+        pick_changed=jnp.zeros(shape, bool),
+        kl_share=nan,
+        beta=nan,
     )
 
 
@@ -220,12 +258,7 @@ def _initial_carry(
         X=jnp.zeros((N + 1, task.nx), dtype).at[0].set(x0),
         U=jnp.zeros((N, task.nu), dtype),
         costs=jnp.zeros((N,), dtype),
-        diag=StepDiagnostics(
-            greedy=jnp.zeros((N,), bool),
-            ess=jnp.full((N,), jnp.nan, dtype),
-            cost_range=jnp.full((N,), jnp.nan, dtype),
-            prior_range=jnp.full((N,), jnp.nan, dtype),
-        ),
+        diag=empty_step_diagnostics(dtype, (N,)),
     )
 
 

@@ -322,15 +322,19 @@ def _configure(task: Task, kw: dict) -> _Config:
     except (TypeError, ValueError) as err:  # named as the controller's keyword
         raise type(err)(str(err).replace("share:", "proposal_share:", 1)) from None
     share_maybe = is_traced(share) or share > 0
-    temperature = check_choice("temperature", kw["temperature"], sampler.TEMPERATURES)
-    beta_rule = check_choice("beta_rule", kw["beta_rule"], sampler.BETA_RULES)
+    # temperature and beta_rule may be traced bools (True: "normalized"; "ratio").
+    temperature, beta_rule = kw["temperature"], kw["beta_rule"]
+    if not is_traced(temperature):
+        check_choice("temperature", temperature, sampler.TEMPERATURES)
+    if not is_traced(beta_rule):
+        check_choice("beta_rule", beta_rule, sampler.BETA_RULES)
     kl_ratio = check_positive("kl_ratio", kw["kl_ratio"])
     beta_ess_target = kw["beta_ess_target"]
-    if beta_rule == "ess":
+    if isinstance(beta_rule, str) and beta_rule == "ess":
         if beta_ess_target is None:
             raise ValueError("beta_ess_target: beta_rule='ess' needs a target in (0, 1]")
         beta_ess_target = check_ess_target(beta_ess_target)
-    if beta_rule != "fixed" and ess_target is not None:
+    if (is_traced(beta_rule) or beta_rule != "fixed") and ess_target is not None:
         raise ValueError(
             f"beta_rule: {beta_rule!r} needs a fixed lambda_ (ess_target=None): an "
             "ESS-targeted lambda and beta would chase the same target"
@@ -355,7 +359,7 @@ def _configure(task: Task, kw: dict) -> _Config:
             ("plan_from_ilqg", ilqg_plan_maybe),
             ("polish", polish_maybe),
             ("proposal_share > 0", share_maybe),
-            (f"beta_rule={beta_rule!r}", beta_rule != "fixed"),
+            (f"beta_rule={beta_rule!r}", is_traced(beta_rule) or beta_rule != "fixed"),
         )
         if used
     ]
@@ -547,6 +551,15 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
     return V, U_m, trajs
 
 
+def _choices(value: Any, pair: tuple[str, str]) -> list[tuple[str, Any]]:
+    """``[(choice, on)]``: a static string is its one choice; a traced bool (True: the
+    second of ``pair``) gives both, each with the condition it is used under."""
+    if isinstance(value, str):
+        return [(value, True)]
+    on = jnp.asarray(value, bool)
+    return [(pair[0], jnp.logical_not(on)), (pair[1], on)]
+
+
 def _greedy(out: sampler.SampleStep, V: jax.Array, kinds: jax.Array) -> sampler.SampleStep:
     """Predictive sampling's pick: all weight on the finite sample of least cost."""
     j = out.decision.cheapest
@@ -586,31 +599,43 @@ def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs, draw: _
     hessian_c = None
     if u_c is not None:
         hessian_c = jnp.where(jnp.isfinite(stage.hessian_c), stage.hessian_c, 0.0)
-    out = sampler.weigh(
-        S_steps,
-        V,
-        U_m,
-        cfg.noise,
-        cfg.lambda_,
-        k_eff,
-        u_c,
-        None,
-        cfg.ess_target,
-        temperature=cfg.temperature,
-        hessian_c=hessian_c,
-        beta=None if u_c is None else beta_eff,
-        beta_rule=cfg.beta_rule,
-        kl_ratio=cfg.kl_ratio,
-        beta_ess_target=cfg.beta_ess_target,
-        proposal=draw.proposal,
-        share=draw.share,
-        kinds=draw.kinds,
-    )
+
+    def weigh(temperature: str, beta_rule: str) -> sampler.SampleStep:
+        return sampler.weigh(
+            S_steps,
+            V,
+            U_m,
+            cfg.noise,
+            cfg.lambda_,
+            k_eff,
+            u_c,
+            None,
+            cfg.ess_target,
+            temperature=temperature,
+            hessian_c=hessian_c,
+            beta=None if u_c is None else beta_eff,
+            beta_rule=beta_rule,
+            kl_ratio=cfg.kl_ratio,
+            beta_ess_target=cfg.beta_ess_target,
+            proposal=draw.proposal,
+            share=draw.share,
+            kinds=draw.kinds,
+        )
+
+    # A traced temperature or beta rule weighs every combination and picks one (the
+    # weights are cheap beside the rollouts).
+    temps = _choices(cfg.temperature, sampler.TEMPERATURES[:2])
+    rules = _choices(cfg.beta_rule, sampler.BETA_RULES[:2])
+    outs = {(t, r): weigh(t, r) for t, _ in temps for r, _ in rules}
+    out = None
+    for t, t_on in temps:
+        for r, r_on in rules:
+            out = outs[t, r] if out is None else _select(_and(t_on, r_on), outs[t, r], out)
     if cfg.num_active is not None:
         out = out._replace(num_excluded=out.num_excluded - (K - cfg.num_active))
     if cfg.greedy_on is not False:
         out = _select(cfg.greedy_on, _greedy(out, V, draw.kinds), out)
-    beta_used = beta_eff if u_c is None or cfg.beta_rule == "fixed" else out.beta
+    beta_used = beta_eff if u_c is None else out.beta
     return out, k_eff, beta_used, beta_factor
 
 
@@ -856,7 +881,12 @@ def sampler_method(form: Callable[..., dict]) -> Callable[..., Controller]:
 
 # The settings of sampler_controller that a batch of variants can trace (one compiled
 # program for every value), with the form each takes as a traced input.
-_BOOL_CHOICES = {"sample_around": ("previous", "ilqg"), "covariance": ("quu", "schur")}
+_BOOL_CHOICES = {
+    "sample_around": ("previous", "ilqg"),
+    "covariance": ("quu", "schur"),
+    "temperature": ("raw", "normalized"),
+    "beta_rule": ("fixed", "ratio"),
+}
 _BOOL_SWITCHES = ("use_ilqg", "candidates", "greedy", "plan_from_ilqg", "polish")
 _NUMBERS = ("lambda_", "beta", "k", "noise_sigma", "ess_target", "kl_ratio", "proposal_share")
 TRACEABLE = (*_NUMBERS, "num_active", *_BOOL_SWITCHES, *_BOOL_CHOICES)

@@ -35,7 +35,7 @@ VARIANTS = [
     ("ps[use_ilqg]", "ps", dict(num_samples=5, use_ilqg=True)),
 ]
 MORE = [
-    ("into[paper]", "into", dict(num_samples=6, lambda_=1.0, beta=0.5, k=0.7)),
+    ("into[paper]", "into", dict(preset="paper", num_samples=6, lambda_=1.0, beta=0.5, k=0.7)),
     ("naive", "naive", dict(num_samples=8, lambda_=1.0)),
     ("ps", "ps", dict(num_samples=8)),
     ("mppi[candidates]", "mppi", dict(num_samples=6, lambda_=1.0, candidates=True)),
@@ -54,8 +54,11 @@ def _inputs(task):
     return x0s + jnp.array([[0.2, 0.1, 0.0, 0.0], [-0.1, 0.3, 0.0, 0.0]]), keys
 
 
-def _form(method, hp):
-    return methods.sampler_form(method, methods.factory_arguments(method, hp))
+def _form(task, method, hp):
+    """The form of the controller ``make_controller(method, task, **hp)`` builds (its
+    default preset included)."""
+    params = methods.hyperparameters(method, task, **hp)
+    return methods.sampler_form(method, methods.factory_arguments(method, params))
 
 
 def _own(task, method, hp):
@@ -65,7 +68,7 @@ def _own(task, method, hp):
 
 
 def _batched(task, variants):
-    static, columns = sampling.batch_forms([_form(m, hp) for _, m, hp in variants])
+    static, columns = sampling.batch_forms([_form(task, m, hp) for _, m, hp in variants])
     traces = []
 
     def program(cols, x0s, keys):
@@ -109,7 +112,10 @@ def _check(task, variants):
         label: tuple(np.round(np.asarray(out.total_cost[v]), 6))
         for v, (label, _, _) in enumerate(variants)
     }
-    assert costs["mppi"] != costs["ilqg"], costs
+    if "mppi" in costs:
+        assert costs["mppi"] != costs["ilqg"], costs
+    else:
+        assert len(set(costs.values())) > 1, costs
     return fn, cols, args, traces
 
 
@@ -122,13 +128,31 @@ def test_four_methods_in_one_program_match_their_own_programs(task):
     assert traces == [1] and fn._cache_size() == 1
 
 
+# The options beyond the paper that change the weights or the proposal, traced.
+BLENDS = [
+    ("into", "into", dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True)),
+    (
+        "into[normalized,ratio]",
+        "into",
+        dict(num_samples=6, lambda_=0.5, beta=0.5, temperature="normalized", beta_rule="ratio"),
+    ),
+    ("into[mixture]", "into", dict(num_samples=8, lambda_=1.0, beta=0.5, proposal_share=0.5)),
+    ("into[polish]", "into", dict(num_samples=6, lambda_=1.0, beta=0.5, polish=True)),
+]
+
+
+def test_the_weights_options_in_one_program_match_their_own_programs(task):
+    _, cols, _, _ = _check(task, BLENDS)
+    assert {"temperature", "beta_rule", "proposal_share", "polish"} <= set(cols)
+
+
 @pytest.mark.slow  # nine own programs and one batched (minutes on CI)
 def test_every_sampler_method_in_one_program_matches_its_own_program(task):
     _check(task, VARIANTS + MORE)
 
 
-def test_batch_forms_refuses_settings_that_cannot_be_traced():
-    a = _form("mppi", dict(num_samples=4, lambda_=1.0))
+def test_batch_forms_refuses_settings_that_cannot_be_traced(task):
+    a = _form(task, "mppi", dict(num_samples=4, lambda_=1.0))
     with pytest.raises(ValueError, match="mixing"):
         sampling.batch_forms([a, dict(a, mixing="agreement")])
     with pytest.raises(ValueError, match="ess_target"):  # None (a fixed lambda) vs a target
