@@ -2,7 +2,8 @@
 
 One iteration from the nominal ``(X, U)``:
 
-1. derivatives: ``A_t, B_t`` by ``jax.jacfwd`` through MJX; cost expansion by
+1. derivatives: ``A_t, B_t`` by ``jax.jacfwd`` through MJX, its constraint solve
+   differentiated implicitly (``derivatives="implicit"``); cost expansion by
    ``jax.grad``/``jax.hessian`` (:mod:`into_jax.derivatives`). NaN/Inf entries are
    zeroed, reported, and ``mu`` is raised;
 2. backward pass (:mod:`into_jax.lqr`) inside a ``lax.while_loop`` that raises the
@@ -107,9 +108,12 @@ class ILQGParams(NamedTuple):
       line_search: ``"parallel"`` (all steps in one batch, the cheapest accepted
         wins) or ``"backtracking"`` (in order, the first accepted wins; the
         authors' rule).
-      derivatives: ``"jacfwd"`` (the design: forward mode through MJX) or
-        ``"central"`` (central differences of the MJX step, a diagnostic beyond the
-        paper; :func:`into_jax.derivatives.linearize`), with relative step ``fd_eps``.
+      derivatives: how the dynamics are linearised
+        (:func:`into_jax.derivatives.linearize`): ``"implicit"`` (forward mode through
+        MJX with its constraint solve differentiated implicitly, right where MJX's
+        solver starts at its solution, e.g. a sticking frictionloss), ``"jacfwd"``
+        (forward mode through MJX's solver iterations) or ``"central"`` (central
+        differences of the MJX step, relative step ``fd_eps``).
     """
 
     iterations: int = 1
@@ -121,7 +125,7 @@ class ILQGParams(NamedTuple):
     tol: float = 1e-7
     z_min: float = 0.0
     line_search: str = "parallel"
-    derivatives: str = "jacfwd"
+    derivatives: str = "implicit"
     fd_eps: float = 1e-3
 
 
@@ -139,7 +143,7 @@ def make_params(
     tol: float = 1e-7,
     z_min: float = 0.0,
     line_search: str = "parallel",
-    derivatives: str = "jacfwd",
+    derivatives: str = "implicit",
     fd_eps: float = 1e-3,
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
