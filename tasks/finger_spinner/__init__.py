@@ -13,6 +13,21 @@ Deviations forced by MJX (details in the XML): pyramidal friction cones (jacfwd 
 MJX's elliptic cones is NaN), solver iterations 4 / 8 line-search, not 200
 (benchmarks/SOLVER_SETTINGS.md), and no cylinder decorations.
 
+Linearisation (iLQG's ``A_t, B_t``): at the start the spinner rests, held by its
+hinge's frictionloss (sticking), and ``jax.jacfwd`` through MJX's solver is wrong
+there: MJX's warm start is already the solution, its solver loop runs no iteration,
+and forward mode returns ``d omega'/d omega = -6.63`` where central differences of the
+same MJX step (and C MuJoCo's ``mjd_transitionFD``) give 0.142; that unstable linear
+model fails iLQG's float32 backward pass at every ``mu``. iLQG's default
+``derivatives="implicit"`` differentiates the constraint solve implicitly
+(:func:`into_jax.derivatives.implicit_forward`, ``docs/DESIGN.md``): the same MJX step,
+whose Jacobians match its central differences at the start and ``jacfwd`` in contact
+(``python -m benchmarks.linearization --task finger_spinner --x64 --contact 4``).
+The paper's C++ iLQG "uses derivative information at contacts" of MuJoCo 2.0 and
+does not say how it took them; ours are the exact derivatives of the MJX step
+(``derivatives="central"`` gives its finite differences instead, ``"jacfwd"`` MJX's
+forward mode as it stands).
+
 Measured with C MuJoCo (float64): from the start the fingertip is out of contact
 range; over a sweep of both finger angles it penetrates the spinner (at angle -4.5) by
 up to 5 cm; 64 episodes of 225 steps of held uniform random controls from the start
