@@ -5,7 +5,7 @@
   linearisations (:func:`linearize`'s ``method``):
 
   - ``"implicit"`` (the default): ``jacfwd`` of :func:`implicit_step`, the MJX step
-    (the same state, bit for bit) whose constraint solve is differentiated
+    (the same next state) whose constraint solve is differentiated
     implicitly (:func:`implicit_forward`) instead of through its iterations;
   - ``"jacfwd"``: ``jacfwd`` through MJX's own step, iterations and all. Wrong where
     MJX's solver starts at its solution, e.g. at a sticking frictionloss
@@ -103,7 +103,7 @@ def solver_gradient(model: mjx.Model, data: mjx.Data, qacc: jax.Array) -> tuple[
 
 
 def _with_tangent(value: jax.Array, tangent_carrier: jax.Array) -> jax.Array:
-    """``value`` (bit for bit) with the tangent of ``tangent_carrier``."""
+    """``value`` with the tangent of ``tangent_carrier`` (finite: ``c - c`` is 0)."""
     return value + (tangent_carrier - jax.lax.stop_gradient(tangent_carrier))
 
 
@@ -112,8 +112,8 @@ def implicit_forward(model: mjx.Model, data: mjx.Data) -> mjx.Data:
 
     The stages are ``mjx.forward``'s (position, velocity, actuation, acceleration,
     the constraint solve ``mjx.solve``, acceleration sensors), so every value is
-    MJX's bit for bit; only the tangents of ``qacc``, ``qfrc_constraint`` and
-    ``efc_force`` differ.
+    MJX's (tests: the next state equals ``mjx.step``'s); only the tangents of
+    ``qacc``, ``qfrc_constraint`` and ``efc_force`` differ.
 
     Why: forward mode through ``mjx.solve`` differentiates its iterates, not its
     solution. Where the warm start already solves the problem the loop exits before
@@ -197,6 +197,16 @@ def _implicit_physics(task: Task) -> Callable[[mjx.Model, mjx.Data], mjx.Data] |
     return physics
 
 
+def _jitted_control_step(model, template, layout, n_substeps, physics):
+    # Closes over the task's parts, not the task, so that the cache below keeps no
+    # task alive.
+    def control_step(x: jax.Array, u: jax.Array) -> jax.Array:
+        x_next, _ = dynamics.control_step(model, template, layout, n_substeps, x, u, physics)
+        return x_next.astype(x.dtype)
+
+    return jax.jit(control_step)
+
+
 _IMPLICIT_STEPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -205,27 +215,22 @@ def implicit_step(task: Task) -> Callable[[jax.Array, jax.Array], jax.Array]:
     solve differentiated implicitly (:func:`implicit_forward`).
 
     ``task.step`` itself where the model has no constraint rows. One ``jax.jit`` per
-    task (cached), so that every ``linearize`` of a program reuses its trace.
+    task (cached while the task lives), so that every ``linearize`` of a program
+    reuses its trace.
 
     Raises:
       ValueError: the model has constraint rows and an integrator other than Euler
         or implicitfast (RK4 repeats ``mjx.forward`` inside MJX's integrator).
     """
-    if task in _IMPLICIT_STEPS:
-        return _IMPLICIT_STEPS[task]
     physics = _implicit_physics(task)
     if physics is None:
-        step = task.step
-    else:
-
-        def control_step(x: jax.Array, u: jax.Array) -> jax.Array:
-            x_next, _ = dynamics.control_step(
-                task.model, task.template, task.layout, task.n_substeps, x, u, physics
-            )
-            return x_next.astype(x.dtype)
-
-        step = jax.jit(control_step)
-    _IMPLICIT_STEPS[task] = step
+        return task.step
+    step = _IMPLICIT_STEPS.get(task)
+    if step is None:
+        step = _jitted_control_step(
+            task.model, task.template, task.layout, task.n_substeps, physics
+        )
+        _IMPLICIT_STEPS[task] = step
     return step
 
 
