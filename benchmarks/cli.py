@@ -70,7 +70,7 @@ For per-variant timings run without ``--batch-variants``.
 
 Watchdog (``--watchdog-minutes M``, default 60; 0 turns it off). A thread notices when
 no pair (or group) has started or finished for M minutes and then prints one line on
-stderr naming the pair (pointing to ``benchmarks/PERF.md`` section 9, the CPU hang)
+stderr naming the pair (pointing to ``docs/PERF.md``, "The CPU hang")
 and writes the Python stacks of all threads to ``DIR/watchdog-<time>-<pid>-<hex>.txt``;
 the run goes on (while the stall lasts it reports every M minutes). The compile and
 episodes of one pair run inside XLA with no progress in between, and a full-length

@@ -719,7 +719,7 @@ class Watchdog:
             where = f"could not write the stacks to {path}: {err.strerror or err}"
         print(
             f"into-bench: watchdog: {what} has made no progress for {idle_s / 60:.1f} minutes "
-            f"(not stopped; a stall? see benchmarks/PERF.md section 9); {where}",
+            f'(not stopped; a stall? see docs/PERF.md, "The CPU hang"); {where}',
             file=sys.stderr,
             flush=True,
         )

@@ -270,7 +270,7 @@ def trajectory_jacobians(
     directions of ``jacfwd``, each given at every ``t`` at once. Why this order: JAX
     batches the step's jaxpr over ``T`` before differentiating it, so the large
     ``jvp`` jaxpr is batched once (over the directions) instead of twice, which
-    traces faster (benchmarks/PERF.md section 18).
+    traces faster (docs/PERF.md, "What changed and why").
     """
     nx = X.shape[-1]
     F = jax.vmap(_differentiated_step(task, method))

@@ -174,7 +174,7 @@ def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
         Qxu = jnp.swapaxes(result.Qux, -1, -2)
         H = H - result.Qux @ jnp.linalg.solve(Qxx, Qxu)
     H = 0.5 * (H + jnp.swapaxes(H, -1, -2))
-    # Unrolled for nu <= 4: no LAPACK call (see into_jax.small_linalg and PERF.md §7).
+    # Unrolled for nu <= 4: no LAPACK call (into_jax.small_linalg; docs/PERF.md).
     pd = jnp.all(jnp.isfinite(small_linalg.cholesky(H)))
     return H / beta, pd & result.backward_pass_ok
 

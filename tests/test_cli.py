@@ -518,10 +518,14 @@ def test_claim_verdicts_need_every_task_to_hold_outright():
 def test_committed_full_tables_keep_their_settings(folder):
     # A setting added later (spec.ADDED_LATER, e.g. iLQG's line_search) must not change
     # what the committed folders recorded, or `--resume` on them would redo every pair.
+    # They were made with iLQG's jacfwd linearisation, the default then: with it named,
+    # today's settings are theirs; with today's default ("implicit") the methods that
+    # run iLQG differ in that one key, so `--resume` reruns them (their results change).
     import tasks
     from benchmarks import spec
+    from into_jax import methods
 
-    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / folder
+    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
     pairs = json.loads((root / "manifest.json").read_text())["pairs"]
     assert pairs
     built = {}  # building a task traces its functions: once per task config
@@ -531,8 +535,15 @@ def test_committed_full_tables_keep_their_settings(folder):
         if config not in built:
             built[config] = tasks.get(s["task"], **s.get("task_overrides", {}))
         task = built[config]
-        eff = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        runs_ilqg = "derivatives" in methods.valid_keys(s["method"])
+        then = {"derivatives": "jacfwd"} if runs_ilqg else {}
+        eff = spec.effective_hyperparameters(s["method"], task, {**then, **s["overrides"]})
+        if runs_ilqg and "derivatives" not in s["overrides"]:
+            del eff["derivatives"]  # the default then, so not recorded
         assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
+        now = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        if runs_ilqg and s["method"] != "ps":
+            assert now.get("derivatives") == "implicit", key
 
 
 # -- errors after validation (issue 27) --------------------------------------------------------

@@ -331,7 +331,7 @@ def test_watchdog_reports_a_stalled_pair_and_lets_it_finish(tmp_path, monkeypatc
     assert ours, err
     line = ours[0]
     assert line.startswith("into-bench: watchdog: ") and "minutes" in line
-    assert "benchmarks/PERF.md section 9" in line and "not stopped" in line
+    assert 'docs/PERF.md, "The CPU hang"' in line and "not stopped" in line
     stacks = sorted(out.glob("watchdog-*.txt"))
     assert len(stacks) == len(lines)  # one file per report, each name unique
     path = Path(line.rsplit("Python stacks of all threads: ", 1)[1])

@@ -11,7 +11,7 @@ is 0; the cost ignores the finger).
 
 Deviations forced by MJX (details in the XML): pyramidal friction cones (jacfwd through
 MJX's elliptic cones is NaN), solver iterations 4 / 8 line-search, not 200
-(benchmarks/SOLVER_SETTINGS.md), and no cylinder decorations.
+(docs/FIDELITY.md, "The contact tasks' MJX solver settings and cones"), and no cylinder decorations.
 
 Linearisation (iLQG's ``A_t, B_t``): at the start the spinner rests, held by its
 hinge's frictionloss (sticking), and ``jax.jacfwd`` through MJX's solver is wrong

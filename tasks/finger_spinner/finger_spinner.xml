@@ -26,7 +26,7 @@
      (jax.jacfwd through MJX's elliptic-cone step is NaN in every entry of A and B,
      even out of contact; pyramidal cones give finite Jacobians that match finite
      differences); solver iterations 4 / ls_iterations 8, not the authors' 200 (what
-     MJX affords on CPU; benchmarks/SOLVER_SETTINGS.md); the authors' cylinder
+     MJX affords on CPU; docs/FIDELITY.md, solver settings); the authors' cylinder
      decorations are left out (MJX cannot collide cylinders fully, and they only
      decorate). -->
 <mujoco model="finger_spinner">
