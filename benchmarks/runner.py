@@ -171,19 +171,20 @@ class Program(NamedTuple):
     args: tuple
 
 
-def compiled_program(program: Program) -> tuple[Any, float, bool]:
-    """``(compiled, compile_s, reused)``: from this process's cache, a compile started
-    ahead (:func:`prepare`), or compiled now."""
-    reused = program.key in _PROGRAMS
+def compiled_program(program: Program, cache: dict | None = None) -> tuple[Any, float, bool]:
+    """``(compiled, compile_s, reused)``: from this process's ``cache`` (episode
+    programs by default), a compile started ahead (:func:`prepare`), or compiled now."""
+    cache = _PROGRAMS if cache is None else cache
+    reused = program.key in cache
     if not reused:
         pending = _PENDING.pop(program.key, None)
         if pending is not None:
-            _PROGRAMS[program.key] = pending.result()
+            cache[program.key] = pending.result()
         else:
             t0 = time.perf_counter()
             compiled = program.lower().compile()
-            _PROGRAMS[program.key] = (compiled, time.perf_counter() - t0)
-    compiled, compile_s = _PROGRAMS[program.key]
+            cache[program.key] = (compiled, time.perf_counter() - t0)
+    compiled, compile_s = cache[program.key]
     return compiled, compile_s, reused
 
 
@@ -202,7 +203,7 @@ def prepare(programs: Sequence[Program], workers: int) -> Any:
         return compiled, trace_s + time.perf_counter() - t0
 
     for program in programs:
-        if program.key in _PROGRAMS or program.key in _PENDING:
+        if program.key in _PROGRAMS or program.key in _STEPS or program.key in _PENDING:
             continue
         t0 = time.perf_counter()
         lowered = program.lower()
@@ -236,21 +237,27 @@ def own_step_time(
     per-step planning time. ``(None, None)`` for ``step_calls == 0``."""
     if step_calls <= 0:
         return None, None
-    import jax
+    program = step_program(pair, seeds, settings, device, platform)
+    step, step_compile, _ = compiled_program(program, _STEPS)
+    _, controller = build(pair)
+    x0, key = program.args[1:]
+    return time_mpc_step(step, controller, x0, key, step_calls), step_compile
 
+
+def step_program(
+    pair: Pair, seeds: Sequence[int], settings: dict, device: Any, platform: str
+) -> Program:
+    """``pair``'s own jitted MPC step (:func:`into_jax.mpc.make_mpc_step`) from its first
+    seed's start, not yet compiled (:func:`own_step_time` times it)."""
     from into_jax import mpc
     from into_jax.compiler import compiler_options
 
     task, controller = build(pair)
     x0s, keys = mpc.seed_inputs(task, list(seeds)[:1])
-    skey = _program_key(settings, 1, device)
-    if skey not in _STEPS:
-        step = mpc.make_mpc_step(task, controller, compiler_options=compiler_options(platform))
-        t0 = time.perf_counter()
-        jax.block_until_ready(step(controller.init(), x0s[0], keys[0]))
-        _STEPS[skey] = (step, time.perf_counter() - t0)
-    step, step_compile = _STEPS[skey]
-    return time_mpc_step(step, controller, x0s[0], keys[0], step_calls), step_compile
+    step = mpc.make_mpc_step(task, controller, compiler_options=compiler_options(platform))
+    args = (controller.init(), x0s[0], keys[0])
+    key = ("step", *_program_key(settings, 1, device))
+    return Program(key=key, lower=lambda: step.lower(*args), args=args)
 
 
 def _devices_of(device: Any, devices: Sequence[Any] | None) -> list[Any]:
@@ -417,9 +424,14 @@ def pair_form(pair: Pair) -> dict | None:
     return _FORMS[pair.key]
 
 
-def _static_key(pair: Pair, settings: dict) -> str | None:
+def _static_key(pair: Pair, settings: dict, any_count: bool = False) -> str | None:
     """What pairs of one program must share (``None``: the pair runs alone): the task
-    and its config, and every setting of the sampler form that cannot be traced."""
+    and its config, the sample count (``any_count``: not), and every setting of the
+    sampler form that cannot be traced.
+
+    Variants of different sample counts share no program: padded to the largest, the
+    smaller ones would cost as much as it (on a GPU the batch leaves the latency-bound
+    regime). The iLQG variant (``plan_from_ilqg``) uses no samples and joins any."""
     from into_jax.sampling import traced_form
 
     form = pair_form(pair)
@@ -428,7 +440,7 @@ def _static_key(pair: Pair, settings: dict) -> str | None:
     static = {}
     for k, v in form.items():
         if k == "num_samples":
-            static[k] = "<padded>"  # a batch pads its variants to the largest count
+            static[k] = "<any>" if any_count else v
         elif traced_form(k, v) is not None:
             static[k] = "<traced>"
         else:
@@ -451,13 +463,23 @@ def group_pairs(pairs: Sequence[Pair], settings: dict[str, dict]) -> list[list[P
 
     Pairs whose controllers are configurations of the sampler (any of ``into``,
     ``into[paper]``, ``mppi``, ``naive``, ``ps``, ``ilqg``, ``into-adaptive``) and
-    agree on everything that cannot be traced (:func:`_static_key`) form a group;
+    agree on everything that cannot be traced and on the sample count
+    (:func:`_static_key`; ``ilqg`` joins the first group of its task) form a group;
     every other pair (and a group whose pairs do not differ at all) is a group of one.
     """
     buckets: dict[str, list[Pair]] = {}
+    counted: dict[str, str] = {}  # a bucket's key without its count -> the bucket
     for pair in pairs:
         key = _static_key(pair, settings[pair.key])
-        buckets.setdefault(key if key is not None else "\0" + pair.key, []).append(pair)
+        if key is None:
+            buckets["\0" + pair.key] = [pair]
+            continue
+        loose = _static_key(pair, settings[pair.key], any_count=True)
+        if pair_form(pair)["plan_from_ilqg"] is True and loose in counted:
+            key = counted[loose]  # the iLQG variant rides in the first matching batch
+        else:
+            counted.setdefault(loose, key)
+        buckets.setdefault(key, []).append(pair)
     groups: list[list[Pair]] = []
     for group in buckets.values():
         if len(group) > 1 and varying_keys(group, settings):
@@ -766,16 +788,22 @@ def execute(
 
 def _programs_of(groups, opts: RunOptions, settings, devices) -> list[Program]:
     """The episode programs of ``groups`` (a group that cannot be traced is left out:
-    it falls back to its pairs when it runs)."""
-    programs = []
+    it falls back to its pairs when it runs), then the pairs' own step programs where
+    steps are timed."""
+    programs, steps = [], []
+    platform = devices[0].platform
     for group in groups:
+        if opts.step_timing_calls > 0:
+            steps += [
+                step_program(p, opts.seeds, settings[p.key], opts.device, platform) for p in group
+            ]
         if len(group) == 1:
             p = group[0]
             programs.append(pair_program(p, opts.seeds, settings[p.key], opts.device, devices))
             continue
         program = group_program(group, opts.seeds, settings, opts.device, devices)[0]
         programs.append(program._replace(lower=_or_none(program.lower)))
-    return programs
+    return programs + steps
 
 
 def _or_none(lower):

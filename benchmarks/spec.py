@@ -241,6 +241,15 @@ def parse_method_spec(parser, spec: str, known: Sequence[str]) -> tuple[str, dic
             continue
         if not sep or not key:
             parser.error(f"--methods {spec!r}: expected key=value, got {item!r}")
+        ref = _REF.fullmatch(raw.strip())
+        if ref:  # key=@METHOD: that method's value of the key on each task
+            if ref.group(1) not in known:
+                parser.error(
+                    f"--methods {spec!r}: {key}={raw.strip()} names no method; "
+                    f"known: {', '.join(known)}"
+                )
+            overrides[key] = MethodRef(ref.group(1))
+            continue
         try:
             overrides[key] = parse_value(raw)
         except ValueError as err:
@@ -270,19 +279,58 @@ class Pair:
         return part_stem(self.key) + ".jsonl"
 
 
+@dataclasses.dataclass(frozen=True)
+class MethodRef:
+    """A method-label value ``@NAME``: method ``NAME``'s value of the same key on each
+    task (e.g. ``ps[num_samples=@into]``: PS with InTO's sample count)."""
+
+    method: str
+
+
+_REF = re.compile(r"@([A-Za-z_][A-Za-z0-9_-]*)")
+
+
 def method_pairs(parser, task_names, specs, task_over, method_over) -> list[Pair]:
-    """Pairs for ``task_names`` x method ``specs``; ``--set`` applies below the spec's own."""
+    """Pairs for ``task_names`` x method ``specs``; ``--set`` applies below the spec's own.
+
+    A value ``@NAME`` (:class:`MethodRef`) becomes method ``NAME``'s setting of that
+    key on each task (its default preset and ``--set``), so that a label such as
+    ``ps[use_ilqg=true,num_samples=@into]`` is one row of several tasks."""
     from into_jax import methods
 
+    parsed = [(spec, *parse_method_spec(parser, spec, methods.names())) for spec in specs]
+    built: dict[str, Any] = {}
     pairs = []
     for t in task_names:
-        for spec in specs:
-            name, own = parse_method_spec(parser, spec, methods.names())
+        for spec, name, own in parsed:
+            own = dict(own)
+            for key, value in own.items():
+                if isinstance(value, MethodRef):
+                    own[key] = _resolve(parser, spec, t, task_over, method_over, key, value, built)
             label = spec.replace(" ", "")
             pairs.append(
                 Pair(t, name, label, {**method_over.get(name, {}), **own}, dict(task_over))
             )
     return pairs
+
+
+def _resolve(parser, spec, task_name, task_over, method_over, key, ref: MethodRef, built):
+    """The value ``ref`` stands for in ``spec`` on the task ``task_name``."""
+    import tasks as task_registry
+    from into_jax import methods
+
+    if task_name not in built:
+        try:
+            built[task_name] = task_registry.get(task_name, **task_over)
+        except (ValueError, TypeError) as err:
+            parser.error(f"{task_name}: {err}")
+    over = method_over.get(ref.method, {})
+    values = methods.hyperparameters(ref.method, built[task_name], **over)
+    if key not in values:
+        parser.error(
+            f"--methods {spec!r}: {key}=@{ref.method}: {ref.method} has no {key!r} on {task_name}"
+        )
+    return values[key]
 
 
 # Settings added after results were committed: at their default they are left out of

@@ -78,7 +78,8 @@ def separate(tmp_path_factory):
 def test_batched_variants_compile_once_and_equal_separate_pairs(batched, separate):
     out_b, new_programs, new_steps = batched
     out_s, new_separate = separate
-    assert (new_programs, new_steps) == (1, 1)  # one episode program, one step program
+    # One episode program; each variant's step timed on its own program.
+    assert (new_programs, new_steps) == (1, 2)
     assert new_separate == 2
     b, s = _records(out_b), _records(out_s)
     assert sorted(b) == sorted(s) == [(lab, seed) for lab in sorted(LABELS) for seed in (0, 1)]
@@ -100,8 +101,11 @@ def test_batched_variants_compile_once_and_equal_separate_pairs(batched, separat
     # The variants differ (a mix-up of variants in the batch would show).
     assert b[(LABELS[0], 0)]["cost"] != b[(LABELS[1], 0)]["cost"]
     # The shared program's compile and wall time on every record of the group.
-    for field in ("compile_time_s", "batch_time_s", "step_compile_time_s"):
+    for field in ("compile_time_s", "batch_time_s"):
         assert len({r[field] for r in b.values()}) == 1, field
+    # Each variant's step program is its own (the same for its seeds).
+    for label in LABELS:
+        assert len({r["step_compile_time_s"] for k, r in b.items() if k[0] == label}) == 1
     assert not any(r["compile_reused"] for r in b.values())
     parts = sorted(p.name for p in (out_b / "parts").iterdir())
     assert parts == sorted(p.name for p in (out_s / "parts").iterdir())
@@ -152,8 +156,9 @@ def test_resume_of_a_group(batched, separate, tmp_path, monkeypatch):
 
 def test_ablation_variants_form_one_group():
     """All of ablate's cartpole variants share one program, and so do the sampler
-    methods of a task (sample counts padded); pairs that differ in something static (a
-    vector noise_sigma, the mixing rule, a method that is not a sampler) do not."""
+    methods of a task with one sample count (iLQG joins them); pairs that differ in
+    something static (the count, a vector noise_sigma, the mixing rule, a method that
+    is not a sampler) do not."""
     import tasks as task_registry
     from into_jax import methods
 
@@ -169,7 +174,7 @@ def test_ablation_variants_form_one_group():
         "into",
         "mppi",
         "into[k=0.5]",
-        "into[num_samples=4]",  # padded
+        "into[num_samples=4]",  # another count
         "into[noise_sigma=[0.1]]",  # a vector noise_sigma is static
         "into[noise_sigma=[0.2]]",
         "mppi[lambda_=0.3]",
@@ -184,8 +189,9 @@ def test_ablation_variants_form_one_group():
     settings = {p.key: pair_settings(p, task, [0]) for p in pairs}
     groups = [[p.label for p in g] for g in runner.group_pairs(pairs, settings)]
     assert groups == [
-        ["into", "mppi", "into[k=0.5]", "into[num_samples=4]", "mppi[lambda_=0.3]"]
-        + ["into[k=1]", "ilqg", "ps[use_ilqg=true]"],
+        ["into", "mppi", "into[k=0.5]", "mppi[lambda_=0.3]", "into[k=1]", "ilqg"]
+        + ["ps[use_ilqg=true]"],
+        ["into[num_samples=4]"],
         ["into[noise_sigma=[0.1]]"],
         ["into[noise_sigma=[0.2]]"],
         ["cem"],
