@@ -12,6 +12,10 @@
 #   bash benchmarks/probes/gpu_run.sh trace [S] [P]  # on the card: cold compile before/after
 #                                               # (ab_trace)
 #   bash benchmarks/probes/gpu_run.sh rk4 [S]   # on the card: RK4 stages rolled vs unrolled
+#   bash benchmarks/probes/gpu_run.sh cli S NAME RUN-ARGS...  # on the card: `into-bench run
+#                                               # RUN-ARGS --out NAME --resume` for S s;
+#                                               # the folder comes back as $OUT/NAME.tgz and
+#                                               # resumes from .ab/NAME.tgz where carried
 #
 # The card's image has jax but not MuJoCo/MJX: the wheels travel in .whl/ (the download
 # command is in docs/PERF.md, "To run on a card"), installed once per machine into
@@ -113,6 +117,17 @@ rk4)
       2>&1 | grep -v -i warn | tail -1
   done
   ;;
+cli)
+  secs=$2 name=$3
+  shift 3
+  mkdir -p /tmp/tab
+  [ -f ".ab/$name.tgz" ] && tar xzf ".ab/$name.tgz" -C /tmp/tab
+  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+  timeout "$secs" python3 -m benchmarks.cli run "$@" --out "/tmp/tab/$name" --resume \
+    --no-progress > "$OUT/$name.log" 2>&1
+  echo "cli $name rc=$?"; grep -v -i -E 'warn|^\s*$' "$OUT/$name.log" | tail -40
+  tar czf "$OUT/$name.tgz" -C /tmp/tab "$name"
+  ;;
 boxqp)
   # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the
   # backward pass (ab_lqr; the .ab/ copies come from `prepare`).
@@ -122,7 +137,7 @@ boxqp)
   echo "boxqp rc=$?"; grep -v -i warn "$OUT/boxqp.log" | tail -8
   ;;
 *)
-  echo "usage: bash benchmarks/probes/gpu_run.sh prepare|perf|push|reuse|flags|trace|rk4|boxqp [...]" >&2
+  echo "usage: bash benchmarks/probes/gpu_run.sh prepare|perf|push|reuse|flags|trace|rk4|boxqp|cli [...]" >&2
   exit 2
   ;;
 esac
