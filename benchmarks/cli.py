@@ -470,6 +470,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         help="also write the markdown to this file (a device or FIFO is written in place)",
     )
+    p.add_argument(
+        "--seeds",
+        type=seed_ranges,
+        metavar="A-B[,C-D]",
+        help="only these seeds (e.g. 0-19 for the fresh seeds, 100-119 for the tuning ones)",
+    )
+    p.add_argument(
+        "--reference",
+        default="into",
+        metavar="LABEL",
+        help="the row compared with every other row of its task, with 95 %% bootstrap "
+        "intervals (default: into)",
+    )
 
     p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)", **_exit_help)
     p.add_argument("dir")
@@ -718,6 +731,23 @@ def _check_out_file(parser, text: str, *, special: tuple[str, ...] = ()) -> Path
     return target
 
 
+def seed_ranges(text: str) -> frozenset[int]:
+    """``"0-19,100-119"`` -> the seeds of those inclusive ranges (a single ``5`` too)."""
+    seeds: set[int] = set()
+    for item in text.split(","):
+        lo, sep, hi = item.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi if sep else lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected seed ranges such as 0-19,100-119, got {text!r}"
+            ) from None
+        if a < 0 or b < a:
+            raise argparse.ArgumentTypeError(f"expected 0 <= A <= B in A-B, got {item!r}")
+        seeds.update(range(a, b + 1))
+    return frozenset(seeds)
+
+
 def cmd_table(parser, args, argv) -> int:
     from benchmarks import report
 
@@ -746,8 +776,12 @@ def cmd_table(parser, args, argv) -> int:
             where[key] = resolved
         records += recs
         manifests.append(manifest)
+    if args.seeds is not None:
+        records = [r for r in records if r["seed"] in args.seeds]
+        if not records:
+            parser.error(f"--seeds: no episode of {', '.join(args.dir)} has one of these seeds")
     manifest = manifests[0] if len(manifests) == 1 else manifests
-    text = report.full_report(records, manifest)
+    text = report.full_report(records, manifest, reference=args.reference)
     print(text)
     if target is not None:
         try:

@@ -120,8 +120,164 @@ def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
             episode_steps=_first(recs, "episode_steps"),
             guard_steps=sum(int(r.get("guard_steps") or 0) for r in recs),
             costs=_first(recs, "costs"),
+            # Per seed (cost until completion or the budget, success): for the paired
+            # bootstrap intervals of comparisons between methods on the same seeds.
+            by_seed={int(r["seed"]): (r.get("cost"), bool(r.get("success"))) for r in recs},
+            decisions={k: _median_of(recs, k) for k in DECISION_FIELDS},
         )
     return out
+
+
+# The per-episode fields that say who decided a sampler's steps (runner.weight_diagnostics).
+DECISION_FIELDS = (
+    "ess_median",
+    "won_by_previous_frac",
+    "won_by_ilqg_frac",
+    "won_by_q_frac",
+    "won_by_c_frac",
+    "pick_changed_frac",
+    "kl_share_median",
+    "beta_median",
+)
+
+
+def _median_of(recs: Sequence[dict], field: str) -> float | None:
+    vals = [r[field] for r in recs if r.get(field) is not None and math.isfinite(r[field])]
+    return statistics.median(vals) if vals else None
+
+
+# --------------------------------------------------------------------------------------
+# Intervals
+# --------------------------------------------------------------------------------------
+BOOTSTRAP_RESAMPLES = 10000
+BOOTSTRAP_SEED = 0  # the intervals are the same on every rendering
+
+
+def bootstrap_comparison(a: dict, b: dict) -> dict[str, Any] | None:
+    """95 % bootstrap intervals of ``a`` against ``b`` (two :func:`summarize` rows).
+
+    Resampled over seeds, paired where both rows hold the same seeds (the same start
+    states and keys), else each row on its own. Returns ``n``, ``paired``, the success
+    rate difference ``d_success`` (percentage points) with ``d_success_ci``, and the
+    ratio of mean costs over all episodes (until completion or the budget) ``ratio``
+    with ``ratio_ci``; ``None`` where a row has no finite cost.
+    """
+    import numpy as np
+
+    def arrays(row, seeds):
+        cost = np.array([row["by_seed"][k][0] for k in seeds], float)
+        ok = np.array([row["by_seed"][k][1] for k in seeds], float)
+        return cost, ok
+
+    sa, sb = sorted(a["by_seed"]), sorted(b["by_seed"])
+    paired = sa == sb
+    ca, oa = arrays(a, sa)
+    cb, ob = arrays(b, sb)
+    if not (np.all(np.isfinite(ca)) and np.all(np.isfinite(cb))) or not len(ca) or not len(cb):
+        return None
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    ia = rng.integers(0, len(ca), (BOOTSTRAP_RESAMPLES, len(ca)))
+    ib = ia if paired else rng.integers(0, len(cb), (BOOTSTRAP_RESAMPLES, len(cb)))
+    d = 100.0 * (oa[ia].mean(1) - ob[ib].mean(1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = ca[ia].mean(1) / cb[ib].mean(1)
+    lo, hi = 2.5, 97.5
+    return dict(
+        n=(len(ca), len(cb)),
+        paired=paired,
+        d_success=100.0 * (oa.mean() - ob.mean()),
+        d_success_ci=tuple(float(v) for v in np.percentile(d, [lo, hi])),
+        ratio=float(ca.mean() / cb.mean()),
+        ratio_ci=tuple(float(v) for v in np.nanpercentile(r, [lo, hi])),
+    )
+
+
+def comparison_verdict(c: dict) -> str:
+    """``better`` / ``worse`` (than the other row) / ``no difference shown``: success
+    first (an interval off 0), then cost (a ratio interval off 1)."""
+    lo, hi = c["d_success_ci"]
+    if lo > 0:
+        return "better"
+    if hi < 0:
+        return "worse"
+    rlo, rhi = c["ratio_ci"]
+    if rhi < 1:
+        return "better"
+    if rlo > 1:
+        return "worse"
+    return "no difference shown"
+
+
+def _ci_text(c: dict) -> str:
+    dlo, dhi = c["d_success_ci"]
+    rlo, rhi = c["ratio_ci"]
+    return (
+        f"success {c['d_success']:+.0f} pp [{dlo:+.0f}, {dhi:+.0f}], "
+        f"cost x{c['ratio']:.3g} [{rlo:.3g}, {rhi:.3g}]"
+    )
+
+
+def comparisons_markdown(stats: dict, reference: str = "into") -> str:
+    """Per task, ``reference`` against every other row of the task: the success-rate
+    difference and the cost ratio with their 95 % bootstrap intervals, and a verdict."""
+    head = ["Task", f"{reference} vs", "Episodes", "Success (pp) [95 %]", "Cost ratio [95 %]"]
+    head += ["Verdict"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for task, label in _order(stats):
+        ref = stats.get((task, reference))
+        if ref is None or label == reference:
+            continue
+        c = bootstrap_comparison(ref, stats[(task, label)])
+        if c is None:
+            continue
+        dlo, dhi = c["d_success_ci"]
+        rlo, rhi = c["ratio_ci"]
+        n = f"{c['n'][0]} / {c['n'][1]}" + (" paired" if c["paired"] else "")
+        lines.append(
+            f"| {_title(task)} | {label} | {n} | {c['d_success']:+.0f} [{dlo:+.0f}, {dhi:+.0f}] "
+            f"| {c['ratio']:.3g} [{rlo:.3g}, {rhi:.3g}] | {comparison_verdict(c)} |"
+        )
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
+def decisions_markdown(stats: dict) -> str:
+    """Who decided the sampler's steps, per row (medians over episodes of each
+    episode's fraction or median): ESS, which kind of sample carried the largest
+    weight, how often the KL/proposal terms moved the pick off ``argmin S``, their
+    share of the log-weights' spread, and the ``beta`` used. Empty without such data."""
+    rows = [k for k in _order(stats) if stats[k]["decisions"].get("won_by_q_frac") is not None]
+    if not rows:
+        return ""
+    head = ["Task", "Method", "K", "ESS", "Won: previous", "Won: u_iLQG", "Won: q", "Won: C"]
+    head += ["KL moved the pick", "KL share", "beta"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def f(v, fmt):
+        return "" if v is None else format(v, fmt)
+
+    for key in rows:
+        s = stats[key]
+        d = s["decisions"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    _title(s["task"]),
+                    s["label"],
+                    "" if s["num_samples"] is None else str(s["num_samples"]),
+                    f(d["ess_median"], ".3g"),
+                    f(d["won_by_previous_frac"], ".2f"),
+                    f(d["won_by_ilqg_frac"], ".2f"),
+                    f(d["won_by_q_frac"], ".2f"),
+                    f(d["won_by_c_frac"], ".2f"),
+                    f(d["pick_changed_frac"], ".2f"),
+                    f(d["kl_share_median"], ".2f"),
+                    f(d["beta_median"], ".3g"),
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
 
 
 def paper_reference(task: str, label: str):
@@ -358,9 +514,11 @@ def _into_vs_mppi(get, stats: dict, into_label: str) -> list[tuple[str, str, str
         ka, kb = a["num_samples"], b["num_samples"]
         fewer = ka is not None and kb is not None and ka <= kb
         ok &= wins and fewer
+        c = bootstrap_comparison(a, b) if a.get("by_seed") and b.get("by_seed") else None
         evs.append(
             f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
             + ("" if wins else " (MPPI better)")
+            + ("" if c is None else f"; InTO vs MPPI {_ci_text(c)}: {comparison_verdict(c)}")
         )
     verdict = _verdict(ok, measured, TASK_ORDER)
     return [(claim, verdict, "; ".join(evs) + _coverage(measured, TASK_ORDER))]
@@ -471,8 +629,14 @@ def _settings_line(stats: dict, manifest: dict | list[dict] | None) -> str:
     return "; ".join(bits)
 
 
-def full_report(records: Iterable[dict], manifest: dict | list[dict] | None = None) -> str:
-    """Markdown: our Table I, the paper's Table I, per-variant rows, the claims.
+def full_report(
+    records: Iterable[dict],
+    manifest: dict | list[dict] | None = None,
+    reference: str = "into",
+) -> str:
+    """Markdown: our Table I, the paper's Table I, per-variant rows, the claims, and
+    where the data has them, who decided the samplers' steps and ``reference``'s
+    comparisons with every other row (95 % bootstrap intervals).
 
     ``manifest``: the run's manifest, or a list of them when the records come from
     several results folders.
@@ -497,6 +661,26 @@ def full_report(records: Iterable[dict], manifest: dict | list[dict] | None = No
         "## The paper's qualitative claims in our data",
         claims_markdown(stats),
     ]
+    decisions = decisions_markdown(stats)
+    if decisions:
+        parts += [
+            "## Who decided the samplers' steps",
+            "Medians over episodes of each episode's share of steps (or median): the "
+            "kind of sample that carried the largest weight (the previous-plan or "
+            "u_iLQG zero-noise candidate, a sample from q, a sample from C), how often "
+            "the KL and proposal terms moved the pick off argmin S, and their share of "
+            "the spread of the log-weights.",
+            decisions,
+        ]
+    comparisons = comparisons_markdown(stats, reference)
+    if comparisons and decisions:
+        parts += [
+            f"## {reference} against each other row (95 % bootstrap intervals)",
+            "Success: difference in percentage points; cost: ratio of mean costs over "
+            "all episodes (until completion or the budget); resampled over seeds, "
+            "paired where both rows ran the same seeds.",
+            comparisons,
+        ]
     del tasks
     return "\n\n".join(parts)
 

@@ -11,6 +11,7 @@ methods, committed) serves the table and plot tests.
 
 from __future__ import annotations
 
+import argparse
 import errno
 import json
 import os
@@ -918,3 +919,89 @@ def test_two_spellings_of_one_folder_are_one_folder(tmp_path, capsys):
         cli.main(["table", str(link) + "/", "--out", str(DATA / "results.jsonl")])
     assert e.value.code == 2
     assert "is an input of the table" in capsys.readouterr().err
+
+
+# -- the report's intervals and decisions (issue 24) ------------------------------------------
+def _rows(costs_a, ok_a, costs_b, ok_b, seeds_b=None):
+    from benchmarks import report
+
+    def recs(label, costs, ok, seeds):
+        return [
+            dict(task="cartpole", method="into", label=label, seed=s, cost=c, success=o)
+            for s, c, o in zip(seeds, costs, ok, strict=True)
+        ]
+
+    seeds_a = list(range(len(costs_a)))
+    stats = report.summarize(
+        recs("into", costs_a, ok_a, seeds_a)
+        + recs("mppi", costs_b, ok_b, seeds_b if seeds_b is not None else seeds_a)
+    )
+    return stats[("cartpole", "into")], stats[("cartpole", "mppi")]
+
+
+def test_bootstrap_comparison_pairs_seeds_and_brackets_the_estimate():
+    from benchmarks import report
+
+    # a is half of b on every seed: the paired ratio is exactly 0.5 in every resample.
+    a, b = _rows([1.0, 2.0, 3.0, 4.0], [True] * 4, [2.0, 4.0, 6.0, 8.0], [True] * 4)
+    c = report.bootstrap_comparison(a, b)
+    assert c["paired"] and c["ratio"] == pytest.approx(0.5)
+    assert c["ratio_ci"] == pytest.approx((0.5, 0.5))
+    assert c["d_success"] == 0 and c["d_success_ci"] == (0.0, 0.0)
+    assert report.comparison_verdict(c) == "better"
+    # Success first: 4/4 against 0/4 is better whatever the cost.
+    a, b = _rows([9.0] * 4, [True] * 4, [1.0] * 4, [False] * 4)
+    c = report.bootstrap_comparison(a, b)
+    assert c["d_success"] == 100 and c["d_success_ci"][0] == 100
+    assert report.comparison_verdict(c) == "better"
+    # Overlapping, noisy costs on other seeds: unpaired, and no difference shown.
+    a, b = _rows([1.0, 5.0, 2.0, 6.0], [True] * 4, [2.0, 4.0, 1.0, 6.0], [True] * 4, [7, 8, 9, 10])
+    c = report.bootstrap_comparison(a, b)
+    assert not c["paired"]
+    lo, hi = c["ratio_ci"]
+    assert lo < c["ratio"] < hi and lo < 1 < hi
+    assert report.comparison_verdict(c) == "no difference shown"
+
+
+def test_table_filters_seeds_and_renders_decisions(tmp_path):
+    from benchmarks import report
+
+    base = dict(
+        task="cartpole", method="into", label="into", success=True, cost=1.0, planning_time_s=1.0
+    )
+    decided = dict(
+        ess_median=1.0,
+        won_by_previous_frac=0.25,
+        won_by_ilqg_frac=0.75,
+        won_by_q_frac=0.0,
+        won_by_c_frac=0.0,
+        pick_changed_frac=0.5,
+        kl_share_median=0.4,
+        beta_median=1e-3,
+    )
+    records = [dict(base, seed=s, **decided) for s in (0, 1, 100)]
+    records += [dict(base, label="mppi", method="mppi", seed=s, cost=3.0) for s in (0, 1, 100)]
+    text = report.full_report(records)
+    assert "## Who decided the samplers' steps" in text
+    assert "| Cartpole | into |  | 1 | 0.25 | 0.75 | 0.00 | 0.00 | 0.50 | 0.40 | 0.001 |" in text
+    assert (
+        "| Cartpole | mppi | 3 / 3 paired | +0 [+0, +0] | 0.333 [0.333, 0.333] | better |" in text
+    )
+    assert cli.seed_ranges("0-1,100") == frozenset({0, 1, 100})
+    with pytest.raises(argparse.ArgumentTypeError, match="seed ranges"):
+        cli.seed_ranges("0-x")
+    with pytest.raises(argparse.ArgumentTypeError, match="A <= B"):
+        cli.seed_ranges("5-1")
+
+
+def test_method_values_may_name_another_method():
+    parser = cli.build_parser()
+    pairs = cli.method_pairs(
+        parser, ["cartpole", "finger_spinner"], ["ps[use_ilqg=true,num_samples=@into]"], {}, {}
+    )
+    assert [p.overrides["num_samples"] for p in pairs] == [3, 10]
+    assert {p.label for p in pairs} == {"ps[use_ilqg=true,num_samples=@into]"}
+    with pytest.raises(SystemExit):
+        cli.method_pairs(parser, ["cartpole"], ["ps[num_samples=@nosuch]"], {}, {})
+    with pytest.raises(SystemExit):
+        cli.method_pairs(parser, ["cartpole"], ["ps[noise_sigma=@ilqg]"], {}, {})
