@@ -1005,3 +1005,21 @@ def test_method_values_may_name_another_method():
         cli.method_pairs(parser, ["cartpole"], ["ps[num_samples=@nosuch]"], {}, {})
     with pytest.raises(SystemExit):
         cli.method_pairs(parser, ["cartpole"], ["ps[noise_sigma=@ilqg]"], {}, {})
+
+
+def test_gpu_command_buffers_set_xla_flags_only_before_jax(monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_dump_to=/tmp/x")
+    cli.use_gpu_command_buffers()  # jax is imported in this process: no effect, said so
+    assert os.environ["XLA_FLAGS"] == "--xla_dump_to=/tmp/x"
+    assert "no effect" in capsys.readouterr().err
+    modules = {k: v for k, v in sys.modules.items() if k != "jax"}
+    monkeypatch.setattr(sys, "modules", modules)
+    cli.use_gpu_command_buffers()
+    assert os.environ["XLA_FLAGS"] == "--xla_dump_to=/tmp/x " + cli.GPU_COMMAND_BUFFER_FLAGS
+    args = cli.build_parser().parse_args(
+        ["run", "--tasks", "cartpole", "--seeds", "1", "--out", "o"]
+    )
+    assert args.gpu_command_buffers is False and args.compile_workers == 1
+    assert args.batch_variants is None  # auto: on wherever the device is not a CPU
