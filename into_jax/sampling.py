@@ -468,6 +468,8 @@ def _candidate_trajectories(cfg: _Config, trajs, result):
     trajectories (the nominal, ``u_iLQG``) where iLQG ran and the samples joined its
     line search, as a variant's own program takes them."""
     use = _and(_and(cfg.candidates_on, cfg.ilqg_on), _not(cfg.around_on))
+    if is_traced(cfg.share):  # a variant with C samples rolls its own (unmerged)
+        use = _and(use, jnp.asarray(cfg.share) <= 0)
     if use is False:
         return trajs
     for i, t in enumerate((result.nominal, result.trajectory)):
@@ -544,9 +546,11 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
         V = jnp.where(from_c[:, None, None], V_c, V)
     V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
     trajs = rollout_batch(task, x, V)
-    if cfg.around_on is not True and cfg.around_maybe and cfg.merge_rollouts:
-        # A traced sample_around: a variant around the previous plan takes its
-        # candidates' trajectories from iLQG, as its own (merged) program does.
+    traced_merge = (cfg.around_maybe and cfg.around_on is not True) or is_traced(cfg.share)
+    if traced_merge and cfg.merge_rollouts and result is not None:
+        # A traced sample_around or proposal_share: a variant whose own program merges
+        # its samples into iLQG's line search takes its candidates' trajectories from
+        # iLQG, as that program does.
         trajs = _candidate_trajectories(cfg, trajs, result)
     return V, U_m, trajs
 
