@@ -13,6 +13,11 @@
   - ``"central"``: central differences of the MJX step (a check on the other two).
 * costs: gradients and Hessians of the smooth running and terminal costs.
 
+:func:`linearize` and :func:`quadratize` take a :class:`~into_jax.task.Task` or a
+plain :class:`~into_jax.problem.Problem` (its ``dynamics`` in place of the MJX step);
+``"implicit"`` needs a task's MJX model (a plain problem: ``"jacfwd"`` or
+``"central"``).
+
 Non-finite entries (MJX can produce them where contacts make or break) are
 replaced by zeros and reported, so that nothing NaN reaches the backward pass.
 """
@@ -29,6 +34,7 @@ import mujoco
 from mujoco import mjx
 
 from into_jax import dynamics, small_linalg
+from into_jax.problem import Problem, as_problem
 from into_jax.task import Task
 
 try:  # The solver's own objective (private in mujoco-mjx 3.17).
@@ -238,16 +244,24 @@ METHODS = ("implicit", "jacfwd", "central")
 FORWARD_MODE = ("implicit", "jacfwd")  # the methods by jax.jacfwd
 
 
-def _differentiated_step(task: Task, method: str) -> Callable[[jax.Array, jax.Array], jax.Array]:
+def _differentiated_step(
+    task: Task | Problem, method: str
+) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    problem = as_problem(task)
     if method == "implicit":
-        return implicit_step(task)
+        if problem.task is None:
+            raise ValueError(
+                "method: 'implicit' differentiates MJX's constraint solve and needs a Task; "
+                "a Problem of plain functions takes 'jacfwd' or 'central'"
+            )
+        return implicit_step(problem.task)
     if method == "jacfwd":
-        return task.step
+        return problem.dynamics
     raise ValueError(f"method: must be one of {FORWARD_MODE}, got {method!r}")
 
 
 def step_jacobians(
-    task: Task, x: jax.Array, u: jax.Array, method: str = "implicit"
+    task: Task | Problem, x: jax.Array, u: jax.Array, method: str = "implicit"
 ) -> tuple[jax.Array, jax.Array]:
     """``(df/dx [nx, nx], df/du [nx, nu])`` at one ``(x, u)`` by ``jax.jacfwd``.
 
@@ -258,7 +272,7 @@ def step_jacobians(
 
 
 def trajectory_jacobians(
-    task: Task, X: jax.Array, U: jax.Array, method: str = "implicit"
+    task: Task | Problem, X: jax.Array, U: jax.Array, method: str = "implicit"
 ) -> tuple[jax.Array, jax.Array]:
     """``(A [T, nx, nx], B [T, nx, nu])`` at every ``(X[t], U[t])`` by ``jax.jacfwd``.
 
@@ -283,20 +297,21 @@ def trajectory_jacobians(
 
 
 def step_jacobians_central(
-    task: Task, x: jax.Array, u: jax.Array, eps: float
+    task: Task | Problem, x: jax.Array, u: jax.Array, eps: float
 ) -> tuple[jax.Array, jax.Array]:
     """``(df/dx [nx, nx], df/du [nx, nu])`` by central differences of the MJX step.
 
     ``z = (x, u)``; column ``i`` is ``(f(z + h_i e_i) - f(z - h_i e_i)) / (2 h_i)`` with
     ``h_i = eps (1 + |z_i|)``; the ``2 (nx + nu)`` steps run in one ``vmap``.
     """
+    step = as_problem(task).dynamics
     nx = x.shape[0]
     z = jnp.concatenate([x, u])
     h = eps * (1.0 + jnp.abs(z))
     E = jnp.diag(h)
 
     def f(dz):
-        return task.step(x + dz[:nx], u + dz[nx:])
+        return step(x + dz[:nx], u + dz[nx:])
 
     plus, minus = jnp.split(jax.vmap(f)(jnp.concatenate([E, -E])), 2)
     J = ((plus - minus) / (2.0 * h)[:, None]).T  # [nx, nx + nu]
@@ -304,7 +319,7 @@ def step_jacobians_central(
 
 
 def linearize(
-    task: Task, X: jax.Array, U: jax.Array, method: str = "implicit", eps: float = 1e-3
+    task: Task | Problem, X: jax.Array, U: jax.Array, method: str = "implicit", eps: float = 1e-3
 ) -> Linearization:
     """Jacobians of the control step at ``(X[t], U[t])``, ``t < T``.
 
@@ -324,13 +339,14 @@ def linearize(
     return Linearization(A, B, bad)
 
 
-def quadratize(task: Task, X: jax.Array, U: jax.Array) -> CostDerivatives:
+def quadratize(task: Task | Problem, X: jax.Array, U: jax.Array) -> CostDerivatives:
     """Gradients and Hessians of the smooth cost along ``(X [T+1, nx], U [T, nu])``."""
-    l = task.running_cost
+    problem = as_problem(task)
+    l = problem.running_cost
     lx, lu = jax.vmap(jax.grad(l, argnums=(0, 1)))(X[:-1], U)
     (lxx, lxu), (_, luu) = jax.vmap(jax.hessian(l, argnums=(0, 1)))(X[:-1], U)
-    lx_T = jax.grad(task.terminal_cost)(X[-1])
-    lxx_T = jax.hessian(task.terminal_cost)(X[-1])
+    lx_T = jax.grad(problem.terminal_cost)(X[-1])
+    lxx_T = jax.hessian(problem.terminal_cost)(X[-1])
     lx = jnp.concatenate([lx, lx_T[None]], axis=0)
     lxx = jnp.concatenate([lxx, lxx_T[None]], axis=0)
     lux = jnp.swapaxes(lxu, -1, -2)

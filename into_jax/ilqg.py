@@ -1,9 +1,15 @@
 """iLQG: Gauss-Newton DDP with box-constrained controls (Tassa et al. 2012, 2014).
 
+:func:`solve` minimises the smooth cost of a :class:`~into_jax.problem.Problem` of
+plain functions (``dynamics(x, u)``, ``running_cost(x, u)``, ``terminal_cost(x)`` and
+control bounds, as trajax's ``ilqr(cost, dynamics, x0, U)``) or of a
+:class:`~into_jax.task.Task` (``task.problem()``: its MJX step and costs).
+
 One iteration from the nominal ``(X, U)``:
 
 1. derivatives: ``A_t, B_t`` by ``jax.jacfwd`` through MJX, its constraint solve
-   differentiated implicitly (``derivatives="implicit"``); cost expansion by
+   differentiated implicitly (``derivatives="implicit"``, a task's default; a plain
+   problem's ``dynamics`` by ``"jacfwd"`` or ``"central"``); cost expansion by
    ``jax.grad``/``jax.hessian`` (:mod:`into_jax.derivatives`). NaN/Inf entries are
    zeroed, reported, and ``mu`` is raised;
 2. backward pass (:mod:`into_jax.lqr`) inside a ``lax.while_loop`` that raises the
@@ -35,6 +41,7 @@ from into_jax import derivatives as derivatives_lib
 from into_jax import lqr
 from into_jax.checks import check_choice, check_int, check_positive
 from into_jax.controller import Controller, PlanState, Prediction, make_init, shift_plan
+from into_jax.problem import Problem, as_problem
 from into_jax.rollout import (
     Trajectory,
     batched_start,
@@ -113,7 +120,13 @@ class ILQGParams(NamedTuple):
         MJX with its constraint solve differentiated implicitly, right where MJX's
         solver starts at its solution, e.g. a sticking frictionloss), ``"jacfwd"``
         (forward mode through MJX's solver iterations) or ``"central"`` (central
-        differences of the MJX step, relative step ``fd_eps``).
+        differences of the MJX step, relative step ``fd_eps``). A plain
+        :class:`~into_jax.problem.Problem` takes ``"jacfwd"`` or ``"central"``.
+      box_qp_unroll: how the backward pass's box QP is compiled
+        (:func:`into_jax.lqr.resolve_box_qp_unroll`): ``"auto"`` (the while loop on
+        the CPU, unrolled on accelerators), ``None`` (the while loop) or an int
+        ``n >= 1`` (``n`` unrolled iterations). The same plans wherever the QP
+        converges within ``n`` iterations.
     """
 
     iterations: int = 1
@@ -127,6 +140,7 @@ class ILQGParams(NamedTuple):
     line_search: str = "parallel"
     derivatives: str = "implicit"
     fd_eps: float = 1e-3
+    box_qp_unroll: int | str | None = "auto"
 
 
 LINE_SEARCHES = ("parallel", "backtracking")
@@ -145,6 +159,7 @@ def make_params(
     line_search: str = "parallel",
     derivatives: str = "implicit",
     fd_eps: float = 1e-3,
+    box_qp_unroll: int | str | None = "auto",
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
@@ -162,6 +177,7 @@ def make_params(
     check_choice("line_search", line_search, LINE_SEARCHES)
     check_choice("derivatives", derivatives, derivatives_lib.METHODS)
     check_positive("fd_eps", fd_eps)
+    lqr.check_box_qp_unroll(box_qp_unroll)
     return ILQGParams(
         iterations=int(iterations),
         mu_init=float(mu_init),
@@ -174,6 +190,7 @@ def make_params(
         line_search=line_search,
         derivatives=derivatives,
         fd_eps=float(fd_eps),
+        box_qp_unroll=box_qp_unroll,
     )
 
 
@@ -224,8 +241,323 @@ class _SolveState(NamedTuple):
     extra: Trajectory | None = None
 
 
+class _Fixed(NamedTuple):
+    """What every iteration of one :func:`solve` reads, built once outside its loop.
+
+    Attributes:
+      x0: the initial state ``[nx]``. lower, upper: control bounds ``[nu]``.
+      alphas: line-search steps ``[J]``.
+      zeros_bp: a backward pass of zeros (the retry loop's first carry).
+      extra: the open-loop plans ``[M, T, nu]`` (``None`` without them), and
+        zeros_K ``[M, T, nu, nx]``, zeros_k ``[M, T, nu]``: their zero gains.
+    """
+
+    x0: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    alphas: jax.Array
+    zeros_bp: lqr.BackwardPass
+    extra: jax.Array | None = None
+    zeros_K: jax.Array | None = None
+    zeros_k: jax.Array | None = None
+
+
+class _LineSearch(NamedTuple):
+    """The outcome of one line search.
+
+    Attributes:
+      chosen: the trajectory of the chosen step (meaningful where ``accepted``).
+      accepted: a step was accepted ``[]``. cost: its smooth cost ``[]``.
+      expected: the reduction the model predicted for it ``[]``.
+      all_finite: every rollout of the search was finite ``[]``.
+      extra: the trajectories of the open-loop plans (``None`` without them).
+    """
+
+    chosen: Trajectory
+    accepted: jax.Array
+    cost: jax.Array
+    expected: jax.Array
+    all_finite: jax.Array
+    extra: Trajectory | None
+
+
+def _zeros_backward_pass(T: int, nu: int, nx: int, dtype) -> lqr.BackwardPass:
+    return lqr.BackwardPass(
+        k=jnp.zeros((T, nu), dtype),
+        K=jnp.zeros((T, nu, nx), dtype),
+        Quu=jnp.zeros((T, nu, nu), dtype),
+        Qux=jnp.zeros((T, nu, nx), dtype),
+        Qxx=jnp.zeros((T, nx, nx), dtype),
+        free=jnp.ones((T, nu), bool),
+        expected=jnp.zeros(2, dtype),
+        success=jnp.zeros((), bool),
+    )
+
+
+def _backward_pass_with_retries(
+    lin: derivatives_lib.Linearization,
+    cd: derivatives_lib.CostDerivatives,
+    mu: jax.Array,
+    dmu: jax.Array,
+    du_lower: jax.Array,
+    du_upper: jax.Array,
+    fixed: _Fixed,
+    params: ILQGParams,
+) -> tuple[lqr.BackwardPass, jax.Array, jax.Array]:
+    """The backward pass (:func:`into_jax.lqr.backward_pass`), retried with a larger
+    ``mu`` until every ``Quu`` is positive definite or ``mu > mu_max``.
+
+    The first try uses ``mu``; each retry first raises it by Tassa's schedule
+    (``dmu = max(dmu f, f)``, ``mu = max(mu dmu, mu_min)``). ``A [T, nx, nx]``,
+    ``B [T, nx, nu]`` come from ``lin``; ``du_lower, du_upper [T, nu]`` bound the
+    control change.
+
+    Returns:
+      ``(bp, mu, dmu)``: the last pass (``bp.success`` says whether it is usable) and
+      the regularisation it used.
+    """
+
+    def cond(c):
+        tries, mu_c, _, bp_c = c
+        return (tries == 0) | (~bp_c.success & (mu_c <= params.mu_max))
+
+    def body(c):
+        tries, mu_c, dmu_c, _ = c
+        mu_c, dmu_c = jax.lax.cond(
+            tries > 0, lambda: _increase(mu_c, dmu_c, params), lambda: (mu_c, dmu_c)
+        )
+        bp = lqr.backward_pass(
+            lin.A, lin.B, cd, mu_c, du_lower, du_upper, box_qp_unroll=params.box_qp_unroll
+        )
+        return tries + 1, mu_c, dmu_c, bp
+
+    _, mu, dmu, bp = jax.lax.while_loop(cond, body, (0, mu, dmu, fixed.zeros_bp))
+    return bp, mu, dmu
+
+
+def _judge(
+    trajs: Trajectory,
+    expected: jax.Array,
+    cost: jax.Array,
+    bp_success: jax.Array,
+    z_min: float,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The acceptance rule for forward-pass rollouts with a leading batch axis ``[J]``.
+
+    A step of smooth cost ``J_j`` from the nominal cost ``cost`` is accepted when the
+    backward pass succeeded, its rollout and cost are finite, the actual reduction
+    ``a_j = cost - J_j`` is positive, and ``a_j >= z_min e_j`` where the predicted
+    reduction ``e_j [J]`` (``expected``) is positive.
+
+    Returns:
+      ``(costs [J], ok [J], finite [J])``: the costs (``inf`` where not finite),
+      which steps are accepted, which rollouts are finite.
+    """
+    costs = _safe_cost(trajs.smooth_cost)
+    actual = cost - costs
+    finite = jnp.all(jnp.isfinite(trajs.X), axis=(-2, -1)) & jnp.all(
+        jnp.isfinite(trajs.U), axis=(-2, -1)
+    )
+    ratio_ok = jnp.where(expected > 0, actual >= z_min * expected, actual > 0)
+    ok = bp_success & finite & jnp.isfinite(costs) & ratio_ok & (actual > 0)
+    return costs, ok, finite
+
+
+def _forward_batch(
+    problem: Problem,
+    s: _SolveState,
+    bp: lqr.BackwardPass,
+    alpha_j: jax.Array,
+    fixed: _Fixed,
+) -> tuple[Trajectory, Trajectory | None]:
+    """Forward-pass rollouts of the steps ``alpha_j [J]``, ``u_t = clip(U_t + alpha k_t
+    + K_t (x_t - X_t))``, and of ``fixed.extra``, the extra plans ``[M, T, nu]``
+    (open loop: zero gains, no step) in the same ``vmap``: one sequential pass over
+    the horizon.
+
+    Returns:
+      ``(trajs, extra_trajs)``: fields with a leading ``J`` and ``M`` (``None``
+      without the extra plans).
+    """
+    J = alpha_j.shape[0]
+    T, nu = s.U.shape
+    nx = s.X.shape[-1]
+    if fixed.extra is None:
+        trajs = jax.vmap(rollout_feedback, in_axes=(None, 0, None, None, None, None, 0))(
+            problem, batched_start(fixed.x0, J), s.U, s.X, bp.K, bp.k, alpha_j
+        )
+        return trajs, None
+    M = fixed.extra.shape[0]
+    both = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, 0, 0, 0, 0))(
+        problem,
+        batched_start(fixed.x0, J + M),
+        jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), fixed.extra]),
+        jnp.broadcast_to(s.X, (J + M, T + 1, nx)),
+        jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), fixed.zeros_K]),
+        jnp.concatenate([jnp.broadcast_to(bp.k, (J, T, nu)), fixed.zeros_k]),
+        jnp.concatenate([alpha_j, jnp.zeros((M,), alpha_j.dtype)]),
+    )
+    extra_trajs = jax.tree.map(lambda a: a[J:], both)
+    chex.assert_shape(extra_trajs.U, fixed.extra.shape)
+    return jax.tree.map(lambda a: a[:J], both), extra_trajs
+
+
+def _parallel_line_search(
+    problem: Problem,
+    s: _SolveState,
+    bp: lqr.BackwardPass,
+    expected: jax.Array,
+    fixed: _Fixed,
+    params: ILQGParams,
+) -> _LineSearch:
+    """Every step ``alpha_j`` (and the extra plans) in one batch of rollouts; the
+    cheapest accepted step (:func:`_judge`) wins. ``expected [J]``: the predicted
+    reductions ``-(alpha_j e0 + alpha_j^2 e1)``."""
+    trajs, extra_trajs = _forward_batch(problem, s, bp, fixed.alphas, fixed)
+    chex.assert_shape(trajs.X, (len(params.alphas), *s.X.shape))
+    costs, ok, finite = _judge(trajs, expected, s.cost, bp.success, params.z_min)
+    best = jnp.argmin(jnp.where(ok, costs, jnp.inf))
+    return _LineSearch(
+        chosen=jax.tree.map(lambda a: a[best], trajs),
+        accepted=jnp.any(ok),
+        cost=costs[best],
+        expected=expected[best],
+        all_finite=jnp.all(finite),
+        extra=extra_trajs,
+    )
+
+
+def _backtracking_line_search(
+    problem: Problem,
+    s: _SolveState,
+    bp: lqr.BackwardPass,
+    expected: jax.Array,
+    fixed: _Fixed,
+    params: ILQGParams,
+) -> _LineSearch:
+    """The authors' rule: the steps ``alpha_j`` in order, one rollout each, and the
+    first accepted one (:func:`_judge`) wins. ``alpha_0`` is rolled out with the
+    extra plans; the next step only while none was accepted (and never after a
+    failed backward pass). ``expected [J]`` as in :func:`_parallel_line_search`."""
+    alphas, n_alpha = fixed.alphas, len(params.alphas)
+    first, extra_trajs = _forward_batch(problem, s, bp, alphas[:1], fixed)
+    costs0, ok0, fin0 = _judge(first, expected[:1], s.cost, bp.success, params.z_min)
+    one = jax.tree.map(lambda a: a[0], first)
+
+    def cond(c):
+        j, _, ok_c, _, _ = c
+        return ~ok_c & (j < n_alpha) & bp.success
+
+    def body(c):
+        j, _, _, _, fin_c = c
+        traj_j = rollout_feedback(problem, fixed.x0, s.U, s.X, bp.K, bp.k, alphas[j])
+        cost_j, ok_j, fin_j = _judge(traj_j, expected[j], s.cost, bp.success, params.z_min)
+        return j + 1, traj_j, ok_j, cost_j, fin_c & fin_j
+
+    j, chosen, accepted, cost, all_finite = jax.lax.while_loop(
+        cond, body, (jnp.ones((), jnp.int32), one, ok0[0], costs0[0], fin0[0])
+    )
+    return _LineSearch(
+        chosen=chosen,
+        accepted=accepted,
+        cost=cost,
+        expected=expected[j - 1],
+        all_finite=all_finite,
+        extra=extra_trajs,
+    )
+
+
+def _iteration(problem: Problem, s: _SolveState, fixed: _Fixed, params: ILQGParams) -> _SolveState:
+    """One iLQG iteration from the plan ``(s.X [T+1, nx], s.U [T, nu])``.
+
+    Derivatives (non-finite ones raise ``mu``), the backward pass with retries, the
+    line search (``params.line_search``) over the predicted reductions
+    ``e_j = -(alpha_j e0 + alpha_j^2 e1)``, then the acceptance bookkeeping: an
+    accepted step replaces the plan and lowers ``mu``, a rejected one raises it.
+    Converged: an accepted step improved by at most ``tol |cost|``, or no step was
+    accepted and the model predicts at most that much.
+    """
+    lin = derivatives_lib.linearize(problem, s.X, s.U, params.derivatives, params.fd_eps)
+    cd = derivatives_lib.quadratize(problem, s.X, s.U)
+    bad_derivs = lin.nonfinite | cd.nonfinite
+    mu, dmu = jax.lax.cond(
+        bad_derivs, lambda: _increase(s.mu, s.dmu, params), lambda: (s.mu, s.dmu)
+    )
+    du_lower, du_upper = fixed.lower - s.U, fixed.upper - s.U
+    bp, mu, dmu = _backward_pass_with_retries(lin, cd, mu, dmu, du_lower, du_upper, fixed, params)
+    alphas = fixed.alphas
+    expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
+    search = (
+        _parallel_line_search if params.line_search == "parallel" else _backtracking_line_search
+    )
+    ls = search(problem, s, bp, expected, fixed, params)
+
+    improvement = jnp.where(ls.accepted, s.cost - ls.cost, 0.0)
+    converged = ls.accepted & (improvement <= params.tol * jnp.abs(s.cost))
+    # Nothing left to gain: the model predicts (almost) no reduction.
+    flat = bp.success & (jnp.max(jnp.abs(expected)) <= params.tol * jnp.abs(s.cost))
+    converged = converged | (flat & ~ls.accepted)
+
+    mu_acc, dmu_acc = _decrease(mu, dmu, params)
+    mu_rej, dmu_rej = _increase(mu, dmu, params)
+    bp_kept = jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s.bp)
+    accepted = ls.accepted
+    return _SolveState(
+        U=jnp.where(accepted, ls.chosen.U, s.U),
+        X=jnp.where(accepted, ls.chosen.X, s.X),
+        cost=jnp.where(accepted, ls.cost, s.cost),
+        mu=jnp.where(accepted, mu_acc, mu_rej),
+        dmu=jnp.where(accepted, dmu_acc, dmu_rej),
+        it=s.it + 1,
+        done=converged | (~accepted & (mu_rej > params.mu_max)),
+        converged=converged,
+        accepted=s.accepted | accepted,
+        nonfinite=s.nonfinite | bad_derivs | ~ls.all_finite,
+        # Keep the last good pass for the sampler but record this pass's outcome.
+        bp=bp_kept._replace(success=bp.success | s.bp.success),
+        expected_reduction=jnp.where(accepted, ls.expected, s.expected_reduction),
+        traj=jax.tree.map(lambda a, b: jnp.where(accepted, a, b), ls.chosen, s.traj),
+        extra=ls.extra,
+    )
+
+
+def _check_inputs(problem: Problem, x0: jax.Array, U: jax.Array, params: ILQGParams) -> None:
+    """Shapes of ``x0 [nx]`` and ``U [T, nu]``; for a plain problem also what its
+    functions return (a task checked its own when it was built)."""
+    if problem.task is not None:
+        problem.task.check_state(x0, "x0")
+    elif not (isinstance(x0, jax.Array | np.ndarray) and x0.ndim == 1):
+        raise ValueError(
+            f"x0: expected a state array of shape (nx,), got {getattr(x0, 'shape', x0)!r:.80}"
+        )
+    if not jnp.issubdtype(x0.dtype, jnp.floating):
+        raise TypeError(f"x0: expected a float state array, got dtype {x0.dtype}")
+    nu = problem.nu
+    if jnp.ndim(U) != 2 or U.shape[1:] != (nu,) or U.shape[0] < 1:
+        raise ValueError(f"U: expected controls of shape (T, {nu}), got {jnp.shape(U)}")
+    if problem.task is not None:
+        return
+    if params.derivatives == "implicit":
+        raise ValueError(
+            "derivatives: 'implicit' differentiates MJX's constraint solve and needs a Task; "
+            "for a Problem of plain functions use 'jacfwd' or 'central' "
+            "(ilqg.make_params(derivatives=...))"
+        )
+    x = jax.ShapeDtypeStruct(x0.shape, x0.dtype)
+    u = jax.ShapeDtypeStruct((nu,), x0.dtype)
+    for name, fn, args, want in (
+        ("dynamics", problem.dynamics, (x, u), x0.shape),
+        ("running_cost", problem.running_cost, (x, u), ()),
+        ("terminal_cost", problem.terminal_cost, (x,), ()),
+    ):
+        out = jax.eval_shape(fn, *args)
+        if getattr(out, "shape", None) != want:
+            shape = getattr(out, "shape", type(out).__name__)
+            raise ValueError(f"{name}: must return shape {want}, returned {shape}")
+
+
 def solve(
-    task: Task,
+    problem: Problem | Task,
     x0: jax.Array,
     U: jax.Array,
     params: ILQGParams | None = None,
@@ -236,7 +568,10 @@ def solve(
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
     Args:
-      task: the task (its smooth cost is minimised).
+      problem: a :class:`~into_jax.problem.Problem` of plain functions, or a
+        :class:`~into_jax.task.Task` (run as ``task.problem()``); its smooth cost is
+        minimised. A plain problem needs ``params.derivatives`` ``"jacfwd"`` or
+        ``"central"`` (``"implicit"`` differentiates a task's MJX constraint solve).
       x0: initial state ``[nx]``.
       U: warm start ``[T, nu]``; clipped to the control bounds.
       params: hyperparameters from :func:`make_params`.
@@ -254,34 +589,35 @@ def solve(
     Returns:
       An :class:`ILQGResult`. ``U`` is always finite: a step whose rollout is not
       finite is never accepted.
+
+    Raises:
+      ValueError: ``x0`` or ``U`` has the wrong shape, ``extra`` is not ``[M, T, nu]``,
+        or a plain problem asks for ``"implicit"`` derivatives or its functions return
+        the wrong shapes.
     """
     params = ILQGParams() if params is None else params
-    task.check_state(x0, "x0")
-    T, nu, nx = U.shape[0], task.nu, task.nx
-    if U.shape[1:] != (nu,):
-        raise ValueError(f"U: expected controls of shape (T, {nu}), got {U.shape}")
+    problem = as_problem(problem)
+    _check_inputs(problem, x0, U, params)
+    T, nu, nx = U.shape[0], problem.nu, x0.shape[0]
     dtype = x0.dtype
-    lower, upper = task.u_lower.astype(dtype), task.u_upper.astype(dtype)
-    alphas = jnp.asarray(params.alphas, dtype)
-
-    U = clip_plan(task, U, dtype)
-    traj = rollout(task, x0, U) if nominal is None else nominal
-
-    cost0 = _safe_cost(traj.smooth_cost)
-    zeros_bp = lqr.BackwardPass(
-        k=jnp.zeros((T, nu), dtype),
-        K=jnp.zeros((T, nu, nx), dtype),
-        Quu=jnp.zeros((T, nu, nu), dtype),
-        Qux=jnp.zeros((T, nu, nx), dtype),
-        Qxx=jnp.zeros((T, nx, nx), dtype),
-        free=jnp.ones((T, nu), bool),
-        expected=jnp.zeros(2, dtype),
-        success=jnp.zeros((), bool),
+    if extra is not None:
+        extra = jnp.asarray(extra, dtype)
+        if extra.ndim != 3 or extra.shape[1:] != (T, nu):
+            raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
+    fixed = _Fixed(
+        x0=x0,
+        lower=problem.u_lower.astype(dtype),
+        upper=problem.u_upper.astype(dtype),
+        alphas=jnp.asarray(params.alphas, dtype),
+        zeros_bp=_zeros_backward_pass(T, nu, nx, dtype),
     )
+
+    U = clip_plan(problem, U, dtype)
+    traj = rollout(problem, x0, U) if nominal is None else nominal
     init = _SolveState(
         U=U,
         X=traj.X,
-        cost=cost0,
+        cost=_safe_cost(traj.smooth_cost),
         mu=jnp.asarray(params.mu_init, dtype),
         dmu=jnp.ones((), dtype),
         it=jnp.zeros((), jnp.int32),
@@ -289,148 +625,31 @@ def solve(
         converged=jnp.zeros((), bool),
         accepted=jnp.zeros((), bool),
         nonfinite=~jnp.isfinite(traj.smooth_cost),
-        bp=zeros_bp,
+        bp=fixed.zeros_bp,
         expected_reduction=jnp.zeros((), dtype),
         traj=traj,
     )
-    n_alpha = len(params.alphas)
     if extra is not None:
-        extra = jnp.asarray(extra, dtype)
-        if extra.ndim != 3 or extra.shape[1:] != (T, nu):
-            raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
         # The shapes of one rollout, with a leading M (tracing the batch would batch
         # the loop body once more, only for its shapes).
         init = init._replace(
             extra=jax.tree.map(
                 lambda a: jnp.zeros((extra.shape[0], *a.shape), a.dtype),
-                jax.eval_shape(lambda: rollout(task, x0, extra[0])),
+                jax.eval_shape(lambda: rollout(problem, x0, extra[0])),
             )
         )
         # Open-loop members of the forward-pass batch: zero gains, no step.
-        zeros_K = jnp.zeros((extra.shape[0], T, nu, nx), dtype)
-        zeros_k = jnp.zeros((extra.shape[0], T, nu), dtype)
-
-    def iteration(s: _SolveState) -> _SolveState:
-        lin = derivatives_lib.linearize(task, s.X, s.U, params.derivatives, params.fd_eps)
-        cd = derivatives_lib.quadratize(task, s.X, s.U)
-        bad_derivs = lin.nonfinite | cd.nonfinite
-        mu, dmu = jax.lax.cond(
-            bad_derivs, lambda: _increase(s.mu, s.dmu, params), lambda: (s.mu, s.dmu)
-        )
-        du_lower, du_upper = lower - s.U, upper - s.U
-
-        # Backward pass, retried with a larger mu until every Quu is PD.
-        def bp_cond(c):
-            tries, mu_c, _, bp_c = c
-            return (tries == 0) | (~bp_c.success & (mu_c <= params.mu_max))
-
-        def bp_body(c):
-            tries, mu_c, dmu_c, _ = c
-            mu_c, dmu_c = jax.lax.cond(
-                tries > 0, lambda: _increase(mu_c, dmu_c, params), lambda: (mu_c, dmu_c)
-            )
-            bp_new = lqr.backward_pass(lin.A, lin.B, cd, mu_c, du_lower, du_upper)
-            return tries + 1, mu_c, dmu_c, bp_new
-
-        _, mu, dmu, bp = jax.lax.while_loop(bp_cond, bp_body, (0, mu, dmu, zeros_bp))
-
-        expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
-
-        def judge(trajs: Trajectory, expected_j: jax.Array):
-            """Costs and acceptance of forward-pass rollouts (a leading batch axis)."""
-            costs = _safe_cost(trajs.smooth_cost)
-            actual = s.cost - costs
-            finite = jnp.all(jnp.isfinite(trajs.X), axis=(-2, -1)) & jnp.all(
-                jnp.isfinite(trajs.U), axis=(-2, -1)
-            )
-            ratio_ok = jnp.where(expected_j > 0, actual >= params.z_min * expected_j, actual > 0)
-            ok = bp.success & finite & jnp.isfinite(costs) & ratio_ok & (actual > 0)
-            return costs, ok, finite
-
-        def forward(alpha_j: jax.Array, with_extra: bool) -> tuple[Trajectory, Trajectory | None]:
-            """Rollouts of the steps ``alpha_j [J]``, and of the extra plans (open loop,
-            zero gains) in the same batch: one sequential pass over the horizon."""
-            J = alpha_j.shape[0]
-            if not with_extra:
-                trajs = jax.vmap(rollout_feedback, in_axes=(None, 0, None, None, None, None, 0))(
-                    task, batched_start(x0, J), s.U, s.X, bp.K, bp.k, alpha_j
-                )
-                return trajs, None
-            M = extra.shape[0]
-            both = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, 0, 0, 0, 0))(
-                task,
-                batched_start(x0, J + M),
-                jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), extra]),
-                jnp.broadcast_to(s.X, (J + M, T + 1, nx)),
-                jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), zeros_K]),
-                jnp.concatenate([jnp.broadcast_to(bp.k, (J, T, nu)), zeros_k]),
-                jnp.concatenate([alpha_j, jnp.zeros((M,), dtype)]),
-            )
-            extra_trajs = jax.tree.map(lambda a: a[J:], both)
-            chex.assert_shape(extra_trajs.U, extra.shape)
-            return jax.tree.map(lambda a: a[:J], both), extra_trajs
-
-        if params.line_search == "parallel":
-            trajs, extra_trajs = forward(alphas, extra is not None)
-            chex.assert_shape(trajs.X, (n_alpha, T + 1, nx))
-            costs, ok, finite_traj = judge(trajs, expected)
-            best = jnp.argmin(jnp.where(ok, costs, jnp.inf))
-            accepted = jnp.any(ok)
-            chosen = jax.tree.map(lambda a: a[best], trajs)
-            cost_new, expected_new, all_finite = costs[best], expected[best], jnp.all(finite_traj)
-        else:
-            # Backtracking: alpha_0 (with the extra plans) first, then the next step
-            # only while none was accepted. No step can pass a failed backward pass.
-            first, extra_trajs = forward(alphas[:1], extra is not None)
-            costs0, ok0, fin0 = judge(first, expected[:1])
-            one = jax.tree.map(lambda a: a[0], first)
-
-            def bt_cond(c):
-                j, _, ok_c, _, _ = c
-                return ~ok_c & (j < n_alpha) & bp.success
-
-            def bt_body(c):
-                j, _, _, _, fin_c = c
-                traj_j = rollout_feedback(task, x0, s.U, s.X, bp.K, bp.k, alphas[j])
-                cost_j, ok_j, fin_j = judge(traj_j, expected[j])
-                return j + 1, traj_j, ok_j, cost_j, fin_c & fin_j
-
-            j, chosen, accepted, cost_new, all_finite = jax.lax.while_loop(
-                bt_cond, bt_body, (jnp.ones((), jnp.int32), one, ok0[0], costs0[0], fin0[0])
-            )
-            expected_new = expected[j - 1]
-
-        improvement = jnp.where(accepted, s.cost - cost_new, 0.0)
-        converged = accepted & (improvement <= params.tol * jnp.abs(s.cost))
-        # Nothing left to gain: the model predicts (almost) no reduction.
-        flat = bp.success & (jnp.max(jnp.abs(expected)) <= params.tol * jnp.abs(s.cost))
-        converged = converged | (flat & ~accepted)
-
-        mu_acc, dmu_acc = _decrease(mu, dmu, params)
-        mu_rej, dmu_rej = _increase(mu, dmu, params)
-        bp_kept = jax.tree.map(lambda a, b: jnp.where(bp.success, a, b), bp, s.bp)
-        return _SolveState(
-            U=jnp.where(accepted, chosen.U, s.U),
-            X=jnp.where(accepted, chosen.X, s.X),
-            cost=jnp.where(accepted, cost_new, s.cost),
-            mu=jnp.where(accepted, mu_acc, mu_rej),
-            dmu=jnp.where(accepted, dmu_acc, dmu_rej),
-            it=s.it + 1,
-            done=converged | (~accepted & (mu_rej > params.mu_max)),
-            converged=converged,
-            accepted=s.accepted | accepted,
-            nonfinite=s.nonfinite | bad_derivs | ~all_finite,
-            # Keep the last good pass for the sampler but record this pass's outcome.
-            bp=bp_kept._replace(success=bp.success | s.bp.success),
-            expected_reduction=jnp.where(accepted, expected_new, s.expected_reduction),
-            traj=jax.tree.map(lambda a, b: jnp.where(accepted, a, b), chosen, s.traj),
-            extra=None if extra is None else extra_trajs,
+        fixed = fixed._replace(
+            extra=extra,
+            zeros_K=jnp.zeros((extra.shape[0], T, nu, nx), dtype),
+            zeros_k=jnp.zeros((extra.shape[0], T, nu), dtype),
         )
 
-    def cond(s: _SolveState) -> jax.Array:
-        return (s.it < params.iterations) & ~s.done
-
-    s = jax.lax.while_loop(cond, iteration, init)
+    s = jax.lax.while_loop(
+        lambda s: (s.it < params.iterations) & ~s.done,
+        lambda s: _iteration(problem, s, fixed, params),
+        init,
+    )
     bp = s.bp
     return ILQGResult(
         U=s.U,
@@ -455,9 +674,10 @@ def solve(
     )
 
 
-def clip_plan(task: Task, U: jax.Array, dtype) -> jax.Array:
+def clip_plan(task: Task | Problem, U: jax.Array, dtype) -> jax.Array:
     """The warm start iLQG plans from: ``U`` in ``dtype``, non-finite entries 0, clipped."""
-    lower, upper = task.u_lower.astype(dtype), task.u_upper.astype(dtype)
+    problem = as_problem(task)
+    lower, upper = problem.u_lower.astype(dtype), problem.u_upper.astype(dtype)
     return jnp.clip(jnp.where(jnp.isfinite(U), U, 0.0).astype(dtype), lower, upper)
 
 
@@ -467,7 +687,7 @@ REUSE_RTOL, REUSE_ATOL = 1e-5, 1e-6
 
 
 def nominal_trajectory(
-    task: Task, x: jax.Array, U: jax.Array, prediction: Prediction
+    task: Task | Problem, x: jax.Array, U: jax.Array, prediction: Prediction
 ) -> tuple[Trajectory, jax.Array]:
     """iLQG's nominal trajectory for the warm start ``U`` from ``x``, and whether the
     previous step's ``prediction`` supplied it (``[]`` bool).

@@ -35,29 +35,41 @@ from into_jax import small_linalg
 from into_jax.derivatives import CostDerivatives
 
 BOX_QP_ITERATIONS = 8
-# None: the box QP is a while loop with an early exit (its trip count is data-dependent,
-# which on a GPU costs a device-to-host copy of the condition per trip). An int n: n
-# unrolled iterations, each a no-op once the QP is solved (the same iterates as the
-# while loop wherever it stops within n trips; n = BOX_QP_ITERATIONS: always the same).
-# "auto" (read when a program is traced): the while loop where JAX's default backend is
-# the CPU, BOX_QP_ITERATIONS unrolled elsewhere: on a GPU the per-trip copy costs more
-# than the masked iterations, on the CPU the early exit wins (docs/PERF.md, "What
-# changed and why").
-BOX_QP_UNROLL: int | str | None = "auto"
 
 
-def box_qp_unroll() -> int | None:
-    """The box QP's unrolled iteration count in programs traced now (``None``: the
-    while loop), from :data:`BOX_QP_UNROLL`."""
-    if BOX_QP_UNROLL == "auto":
-        return None if jax.default_backend() == "cpu" else BOX_QP_ITERATIONS
-    if BOX_QP_UNROLL is not None and (
-        isinstance(BOX_QP_UNROLL, bool) or not isinstance(BOX_QP_UNROLL, int) or BOX_QP_UNROLL < 1
+def check_box_qp_unroll(box_qp_unroll: int | str | None) -> None:
+    """Raises ``ValueError`` unless ``box_qp_unroll`` is ``"auto"``, ``None`` or an
+    int ``>= 1`` (not a bool)."""
+    if box_qp_unroll == "auto" and isinstance(box_qp_unroll, str):
+        return
+    if box_qp_unroll is not None and (
+        isinstance(box_qp_unroll, bool) or not isinstance(box_qp_unroll, int) or box_qp_unroll < 1
     ):
         raise ValueError(
-            f'BOX_QP_UNROLL: must be "auto", None or an int >= 1, got {BOX_QP_UNROLL!r}'
+            f'box_qp_unroll: must be "auto", None or an int >= 1, got {box_qp_unroll!r}'
         )
-    return BOX_QP_UNROLL
+
+
+def resolve_box_qp_unroll(box_qp_unroll: int | str | None = "auto") -> int | None:
+    """How the box QP's projected-Newton loop is compiled: ``None``, a ``while_loop``;
+    an int ``n``, ``n`` unrolled iterations.
+
+    The while loop exits early, but its trip count is data-dependent, which on a GPU
+    costs a device-to-host copy of the condition per trip. ``n`` unrolled iterations
+    are each a no-op once the QP is solved: the while loop's iterates wherever it
+    stops within ``n`` trips (``n >= BOX_QP_ITERATIONS``: always). ``"auto"`` (resolved
+    when the program is traced): the while loop where JAX's default backend is the
+    CPU, ``BOX_QP_ITERATIONS`` unrolled elsewhere: on a GPU the per-trip copy costs
+    more than the masked iterations, on the CPU the early exit wins (docs/PERF.md,
+    "What changed and why").
+
+    Raises:
+      ValueError: ``box_qp_unroll`` is not ``"auto"``, ``None`` or an int ``>= 1``.
+    """
+    check_box_qp_unroll(box_qp_unroll)
+    if box_qp_unroll == "auto":
+        return None if jax.default_backend() == "cpu" else BOX_QP_ITERATIONS
+    return box_qp_unroll
 
 
 # Projected line search of the box QP: steps 1, 1/2, ..., 1/64 and 0 (stay).
@@ -95,13 +107,19 @@ def _masked_cholesky(H: jax.Array, free: jax.Array) -> jax.Array:
 
 
 def box_qp(
-    H: jax.Array, g: jax.Array, lower: jax.Array, upper: jax.Array, x0: jax.Array
+    H: jax.Array,
+    g: jax.Array,
+    lower: jax.Array,
+    upper: jax.Array,
+    x0: jax.Array,
+    unroll: int | str | None = "auto",
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``min 1/2 x'Hx + g'x`` s.t. ``lower <= x <= upper`` by projected Newton.
 
     Args:
       H: positive definite ``[n, n]``. g: ``[n]``. lower, upper: ``[n]`` (may be inf).
       x0: starting point ``[n]`` (clipped into the box).
+      unroll: how the iterations are compiled (:func:`resolve_box_qp_unroll`).
 
     Returns:
       ``(x [n], free [n] bool, L)`` with ``L`` the Cholesky factor of ``H`` on the free set.
@@ -118,11 +136,11 @@ def box_qp(
       >>> x.tolist(), free.tolist()
       ([1.0, -0.5], [False, True])
     """
-    x, free, L, _ = _box_qp(H, g, lower, upper, x0)
+    x, free, L, _ = _box_qp(H, g, lower, upper, x0, unroll)
     return x, free, L
 
 
-def _box_qp(H, g, lower, upper, x0):
+def _box_qp(H, g, lower, upper, x0, unroll="auto"):
     """:func:`box_qp` that also returns the number of projected-Newton iterations run.
 
     Each iteration fixes the clamped set ``C`` (at a bound, gradient pointing out),
@@ -168,11 +186,10 @@ def _box_qp(H, g, lower, upper, x0):
 
     x = jnp.clip(x0, lower, upper)
     init = (jnp.zeros((), jnp.int32), x, clamped_set(x), jnp.zeros((), bool))
-    unroll = box_qp_unroll()
+    unroll = resolve_box_qp_unroll(unroll)
     if unroll is None:
-        # A while loop with a fixed maximum trip count: same iterates as the former
-        # fixed 8-iteration fori_loop up to the early exit (under vmap it runs until
-        # every member is done, selecting per member).
+        # At most BOX_QP_ITERATIONS trips; under vmap it runs until every member is
+        # done, selecting per member.
         iterations, x, clamped, _ = jax.lax.while_loop(cond, body, init)
     else:
         carry = init
@@ -193,6 +210,7 @@ def backward_pass(
     mu: jax.Array,
     du_lower: jax.Array,
     du_upper: jax.Array,
+    box_qp_unroll: int | str | None = "auto",
 ) -> BackwardPass:
     """Riccati recursion from ``t = T-1`` down to 0.
 
@@ -201,7 +219,13 @@ def backward_pass(
       mu: Levenberg-Marquardt regularisation on ``V_xx`` (scalar >= 0).
       du_lower, du_upper: bounds on the control change ``[T, nu]``
         (``u_lower - U_t``, ``u_upper - U_t``).
+      box_qp_unroll: how the box QP's iterations are compiled
+        (:func:`resolve_box_qp_unroll`: ``"auto"``, ``None`` or an int ``>= 1``).
+
+    Raises:
+      ValueError: a bad ``box_qp_unroll`` (named).
     """
+    unroll = resolve_box_qp_unroll(box_qp_unroll)
     nx = A.shape[-1]
     eye_x = jnp.eye(nx, dtype=A.dtype)
 
@@ -222,7 +246,7 @@ def backward_pass(
         pd = jnp.all(jnp.isfinite(L_full))
         # With a non-PD Quu the QP is meaningless; solve with identity instead and flag.
         H = jnp.where(pd, Quu_reg, jnp.eye(Quu_reg.shape[0], dtype=Quu_reg.dtype))
-        k, free, L = box_qp(H, Qu, lo, hi, jnp.zeros_like(Qu))
+        k, free, L = box_qp(H, Qu, lo, hi, jnp.zeros_like(Qu), unroll)
         K = -small_linalg.cho_solve(L, jnp.where(free[:, None], Qux_reg, 0.0))
         K = jnp.where(free[:, None], K, 0.0)
 

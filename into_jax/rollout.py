@@ -1,5 +1,8 @@
 """Rollouts: a ``lax.scan`` of the control step, ``vmap``ped over samples.
 
+Every function takes a :class:`~into_jax.task.Task` or a plain
+:class:`~into_jax.problem.Problem` (a task runs as ``task.problem()``).
+
 Shapes: ``T`` horizon, ``nx`` state, ``nu`` control, ``nf`` contact features,
 ``K`` samples.
 """
@@ -12,6 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from into_jax.problem import Problem, as_problem
 from into_jax.task import Task
 
 
@@ -46,17 +50,18 @@ class Trajectory(NamedTuple):
 
 
 def simulate(
-    task: Task,
+    task: Task | Problem,
     x0: jax.Array,
     policy: Callable[[jax.Array, jax.Array], jax.Array],
     horizon: int,
 ) -> Trajectory:
     """Closed-loop rollout ``u_t = policy(t, x_t)`` for ``horizon`` steps."""
+    problem = as_problem(task)
 
     def body(x, t):
         u = policy(t, x)
-        x_next, feats = task.step_with_data(x, u)
-        step_costs = (task.running_cost(x, u), task.contact_cost(x_next, feats))
+        x_next, feats = problem.step_with_data(x, u)
+        step_costs = (problem.running_cost(x, u), problem.contact_cost(x_next, feats))
         return x_next, (x_next, u, step_costs, feats)
 
     x_T, (Xs, U, (running, contact), feats) = jax.lax.scan(body, x0, jnp.arange(horizon))
@@ -65,13 +70,13 @@ def simulate(
         X=X,
         U=U,
         running_costs=running,
-        terminal_cost=task.terminal_cost(x_T),
+        terminal_cost=problem.terminal_cost(x_T),
         contact_costs=contact,
         features=feats,
     )
 
 
-def rollout(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
+def rollout(task: Task | Problem, x0: jax.Array, U: jax.Array) -> Trajectory:
     """Open-loop rollout of the plan ``U: [T, nu]`` from ``x0: [nx]``."""
     return simulate(task, x0, lambda t, x: U[t], U.shape[0])
 
@@ -87,13 +92,13 @@ def batched_start(x0: jax.Array, K: int) -> jax.Array:
     return jnp.broadcast_to(x0, (K, *x0.shape))
 
 
-def rollout_batch(task: Task, x0: jax.Array, U: jax.Array) -> Trajectory:
+def rollout_batch(task: Task | Problem, x0: jax.Array, U: jax.Array) -> Trajectory:
     """``vmap`` of :func:`rollout` over plans ``U: [K, T, nu]``; fields gain a leading ``K``."""
     return jax.vmap(rollout, in_axes=(None, 0, 0))(task, batched_start(x0, U.shape[0]), U)
 
 
 def shift_rollout(
-    task: Task, x0: jax.Array, U: jax.Array, previous: Trajectory, reuse
+    task: Task | Problem, x0: jax.Array, U: jax.Array, previous: Trajectory, reuse
 ) -> Trajectory:
     """The rollout of ``U: [T, nu]`` from ``x0``, reusing ``previous`` where ``reuse`` holds.
 
@@ -109,6 +114,7 @@ def shift_rollout(
     The caller checks the conditions (:func:`into_jax.ilqg.nominal_trajectory`); the
     running costs are recomputed from the states (``x0`` itself, not ``previous.X[1]``).
     """
+    problem = as_problem(task)
     T = U.shape[0]
     reuse = jnp.asarray(reuse, bool)
     X = jnp.concatenate([x0[None], previous.X[2:], previous.X[-1:]], axis=0).astype(x0.dtype)
@@ -118,10 +124,10 @@ def shift_rollout(
 
     def body(t, c):
         X, contact, features = c
-        x_next, feats = task.step_with_data(X[t], U[t])
+        x_next, feats = problem.step_with_data(X[t], U[t])
         return (
             X.at[t + 1].set(x_next),
-            contact.at[t].set(task.contact_cost(x_next, feats).astype(contact.dtype)),
+            contact.at[t].set(problem.contact_cost(x_next, feats).astype(contact.dtype)),
             features.at[t].set(feats.astype(features.dtype)),
         )
 
@@ -130,15 +136,15 @@ def shift_rollout(
     return Trajectory(
         X=X,
         U=U,
-        running_costs=jax.vmap(task.running_cost)(X[:-1], U),
-        terminal_cost=task.terminal_cost(X[-1]),
+        running_costs=jax.vmap(problem.running_cost)(X[:-1], U),
+        terminal_cost=problem.terminal_cost(X[-1]),
         contact_costs=contact,
         features=features,
     )
 
 
 def rollout_feedback(
-    task: Task,
+    task: Task | Problem,
     x0: jax.Array,
     U: jax.Array,
     X_ref: jax.Array,
@@ -153,7 +159,9 @@ def rollout_feedback(
       K: feedback gains ``[T, nu, nx]``. k: feedforward ``[T, nu]``. alpha: step size.
     """
 
-    def policy(t, x):
-        return task.clip_controls(U[t] + alpha * k[t] + K[t] @ (x - X_ref[t]))
+    problem = as_problem(task)
 
-    return simulate(task, x0, policy, U.shape[0])
+    def policy(t, x):
+        return problem.clip_controls(U[t] + alpha * k[t] + K[t] @ (x - X_ref[t]))
+
+    return simulate(problem, x0, policy, U.shape[0])

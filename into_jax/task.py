@@ -35,6 +35,7 @@ from mujoco import mjx
 
 from into_jax import dynamics
 from into_jax.checks import check_numbers
+from into_jax.problem import Problem
 
 RunningCost = Callable[[jax.Array, jax.Array], jax.Array]
 TerminalCost = Callable[[jax.Array], jax.Array]
@@ -400,6 +401,29 @@ class Task:
 
     def clip_controls(self, u: jax.Array) -> jax.Array:
         return jnp.clip(u, self.u_lower.astype(u.dtype), self.u_upper.astype(u.dtype))
+
+    def problem(self) -> Problem:
+        """This task as the plain control problem iLQG and the rollouts run on.
+
+        A :class:`~into_jax.problem.Problem` of this task's own functions (``step``,
+        ``step_with_data``, the costs and bounds, and the task itself for the
+        ``"implicit"`` linearisation), so every program traces the same MJX step.
+        Built once per task and cached (a copy of the task builds its own).
+        """
+        cached = self.__dict__.get("_problem")
+        if cached is None or cached.task is not self:
+            cached = Problem(
+                dynamics=self.step,
+                running_cost=self.running_cost,
+                terminal_cost=self.terminal_cost,
+                u_lower=self.u_lower,
+                u_upper=self.u_upper,
+                step_with_data=self.step_with_data,
+                contact_cost=self.contact_cost,
+                task=self,
+            )
+            self._problem = cached
+        return cached
 
     def initial_state(self, key: jax.Array) -> jax.Array:
         """``x0`` plus a per-seed perturbation ``init_noise * N(0, I)``: ``[nx]``."""

@@ -12,18 +12,22 @@ revisions for ``--rounds`` rounds of ``--repeats`` calls each, so that load drif
 a shared machine hits every revision alike. Printed: the median of all calls per
 revision, its ratio to the first revision and to one rollout (the
 revision-independent reference, timed in the same rounds); ``--out`` writes them as
-JSON.
+JSON. A revision's box QP runs as its ``backward_pass``'s default ``box_qp_unroll``
+says (``gpu_run.sh prepare`` saves copies with other defaults); revisions from
+before that parameter keep their own setting.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import json
 import statistics
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -58,6 +62,22 @@ def load_lqr(rev: str):
     return module
 
 
+def _solve_form(ilqg, lqr_module):
+    """``(module, params)`` for one ``ilqg.solve`` iteration on ``lqr_module``: its
+    ``backward_pass``'s default ``box_qp_unroll`` as iLQG's, or, for a revision
+    without that parameter, a stand-in module whose ``backward_pass`` drops it."""
+    unroll = inspect.signature(lqr_module.backward_pass).parameters.get("box_qp_unroll")
+    if unroll is not None:
+        return lqr_module, ilqg.make_params(iterations=1, box_qp_unroll=unroll.default)
+
+    def backward_pass(*args, box_qp_unroll=None):
+        del box_qp_unroll  # the revision reads its own setting
+        return lqr_module.backward_pass(*args)
+
+    module = types.SimpleNamespace(**{**vars(lqr_module), "backward_pass": backward_pass})
+    return module, ilqg.make_params(iterations=1)
+
+
 def programs(task, lqr_module, solve: bool):
     """Compiled (name -> (callable, args)) for one lqr revision."""
     from into_jax import derivatives, ilqg
@@ -75,9 +95,9 @@ def programs(task, lqr_module, solve: bool):
     bp_args = (lin.A, lin.B, cd, jnp.asarray(1e-6), lo, hi)
     out["backward pass"] = (bp.lower(*bp_args).compile(), bp_args)
     if solve:
-        params = ilqg.make_params(iterations=1)
+        module, params = _solve_form(ilqg, lqr_module)
         saved = ilqg.lqr
-        ilqg.lqr = lqr_module  # ilqg calls lqr.backward_pass at trace time
+        ilqg.lqr = module  # ilqg calls lqr.backward_pass at trace time
         try:
             fn = jax.jit(lambda U: ilqg.solve(task, task.x0, U, params).U)
             out["ilqg.solve, 1 iteration"] = (fn.lower(U).compile(), (U,))

@@ -26,15 +26,17 @@ case "${1:-}" in
 prepare)
   mkdir -p .ab
   for rev in 4f84b4e 438b267; do git show "$rev:into_jax/lqr.py" > ".ab/lqr_$rev.py"; done
-  sed 's/^BOX_QP_UNROLL: int | str | None = "auto"/BOX_QP_UNROLL: int | str | None = None/' \
+  # lqr.py with another default box_qp_unroll of backward_pass (the while loop, 2 or 8
+  # unrolled iterations), for boxqp.
+  sed 's/^    box_qp_unroll: int | str | None = "auto",$/    box_qp_unroll: int | str | None = None,/' \
     into_jax/lqr.py > .ab/lqr_while.py
   # The package before the batched loop carries (docs/PERF.md, "What changed and why"),
   # for ab_trace.
   rm -rf .ab/rev_1886822 && mkdir -p .ab/rev_1886822
   git archive 1886822 into_jax tasks | tar x -C .ab/rev_1886822
   for n in 2 8; do
-    sed "s/^BOX_QP_UNROLL: int | str | None = \"auto\"/BOX_QP_UNROLL: int | str | None = $n/" into_jax/lqr.py \
-      > ".ab/lqr_unroll$n.py"
+    sed "s/^    box_qp_unroll: int | str | None = \"auto\",\$/    box_qp_unroll: int | str | None = $n,/" \
+      into_jax/lqr.py > ".ab/lqr_unroll$n.py"
   done
   exit 0
   ;;
