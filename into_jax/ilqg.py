@@ -556,6 +556,66 @@ def _check_inputs(problem: Problem, x0: jax.Array, U: jax.Array, params: ILQGPar
             raise ValueError(f"{name}: must return shape {want}, returned {shape}")
 
 
+def _initial_state(
+    problem: Problem,
+    x0: jax.Array,
+    U: jax.Array,
+    params: ILQGParams,
+    extra: jax.Array | None,
+    nominal: Trajectory | None,
+) -> tuple[_SolveState, _Fixed]:
+    """The first carry of :func:`solve`'s loop and what every iteration reads.
+
+    The plan is ``U [T, nu]`` clipped (non-finite entries 0) and its trajectory from
+    ``x0 [nx]`` is ``nominal`` or a rollout; ``mu = mu_init``, ``dmu = 1``, a zero
+    backward pass. With ``extra [M, T, nu]``, the carry holds zero trajectories of
+    their shapes and ``fixed`` their zero gains.
+    """
+    T, nu, nx = U.shape[0], problem.nu, x0.shape[0]
+    dtype = x0.dtype
+    fixed = _Fixed(
+        x0=x0,
+        lower=problem.u_lower.astype(dtype),
+        upper=problem.u_upper.astype(dtype),
+        alphas=jnp.asarray(params.alphas, dtype),
+        zeros_bp=_zeros_backward_pass(T, nu, nx, dtype),
+    )
+    U = clip_plan(problem, U, dtype)
+    traj = rollout(problem, x0, U) if nominal is None else nominal
+    init = _SolveState(
+        U=U,
+        X=traj.X,
+        cost=_safe_cost(traj.smooth_cost),
+        mu=jnp.asarray(params.mu_init, dtype),
+        dmu=jnp.ones((), dtype),
+        it=jnp.zeros((), jnp.int32),
+        done=jnp.zeros((), bool),
+        converged=jnp.zeros((), bool),
+        accepted=jnp.zeros((), bool),
+        nonfinite=~jnp.isfinite(traj.smooth_cost),
+        bp=fixed.zeros_bp,
+        expected_reduction=jnp.zeros((), dtype),
+        traj=traj,
+    )
+    if extra is None:
+        return init, fixed
+    # The shapes of one rollout, with a leading M (tracing the batch would batch the
+    # loop body once more, only for its shapes).
+    init = init._replace(
+        extra=jax.tree.map(
+            lambda a: jnp.zeros((extra.shape[0], *a.shape), a.dtype),
+            jax.eval_shape(lambda: rollout(problem, x0, extra[0])),
+        )
+    )
+    # Open-loop members of the forward-pass batch: zero gains, no step.
+    fixed = fixed._replace(
+        extra=extra,
+        zeros_K=jnp.zeros((extra.shape[0], T, nu, nx), dtype),
+        zeros_k=jnp.zeros((extra.shape[0], T, nu), dtype),
+    )
+    return init, fixed
+
+
 def solve(
     problem: Problem | Task,
     x0: jax.Array,
@@ -598,53 +658,13 @@ def solve(
     params = ILQGParams() if params is None else params
     problem = as_problem(problem)
     _check_inputs(problem, x0, U, params)
-    T, nu, nx = U.shape[0], problem.nu, x0.shape[0]
-    dtype = x0.dtype
     if extra is not None:
-        extra = jnp.asarray(extra, dtype)
-        if extra.ndim != 3 or extra.shape[1:] != (T, nu):
-            raise ValueError(f"extra: expected plans of shape (M, {T}, {nu}), got {extra.shape}")
-    fixed = _Fixed(
-        x0=x0,
-        lower=problem.u_lower.astype(dtype),
-        upper=problem.u_upper.astype(dtype),
-        alphas=jnp.asarray(params.alphas, dtype),
-        zeros_bp=_zeros_backward_pass(T, nu, nx, dtype),
-    )
-
-    U = clip_plan(problem, U, dtype)
-    traj = rollout(problem, x0, U) if nominal is None else nominal
-    init = _SolveState(
-        U=U,
-        X=traj.X,
-        cost=_safe_cost(traj.smooth_cost),
-        mu=jnp.asarray(params.mu_init, dtype),
-        dmu=jnp.ones((), dtype),
-        it=jnp.zeros((), jnp.int32),
-        done=jnp.zeros((), bool),
-        converged=jnp.zeros((), bool),
-        accepted=jnp.zeros((), bool),
-        nonfinite=~jnp.isfinite(traj.smooth_cost),
-        bp=fixed.zeros_bp,
-        expected_reduction=jnp.zeros((), dtype),
-        traj=traj,
-    )
-    if extra is not None:
-        # The shapes of one rollout, with a leading M (tracing the batch would batch
-        # the loop body once more, only for its shapes).
-        init = init._replace(
-            extra=jax.tree.map(
-                lambda a: jnp.zeros((extra.shape[0], *a.shape), a.dtype),
-                jax.eval_shape(lambda: rollout(problem, x0, extra[0])),
+        extra = jnp.asarray(extra, x0.dtype)
+        if extra.ndim != 3 or extra.shape[1:] != U.shape:
+            raise ValueError(
+                f"extra: expected plans of shape (M, {U.shape[0]}, {U.shape[1]}), got {extra.shape}"
             )
-        )
-        # Open-loop members of the forward-pass batch: zero gains, no step.
-        fixed = fixed._replace(
-            extra=extra,
-            zeros_K=jnp.zeros((extra.shape[0], T, nu, nx), dtype),
-            zeros_k=jnp.zeros((extra.shape[0], T, nu), dtype),
-        )
-
+    init, fixed = _initial_state(problem, x0, U, params, extra, nominal)
     s = jax.lax.while_loop(
         lambda s: (s.it < params.iterations) & ~s.done,
         lambda s: _iteration(problem, s, fixed, params),
@@ -668,7 +688,7 @@ def solve(
         backward_pass_ok=bp.success,
         nonfinite=s.nonfinite,
         trajectory=s.traj,
-        nominal=traj,
+        nominal=init.traj,
         extra=s.extra,
         nominal_reused=jnp.asarray(nominal_reused, bool),
     )
