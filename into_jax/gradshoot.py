@@ -86,6 +86,9 @@ def reverse_mode_task(task: Task, solver_iterations: int | None = 1) -> Task:
     out.mj_model = mj
     out.model = mjx.put_model(mj, impl="jax")
     out.template = mjx.make_data(out.model, impl="jax")
+    # The copy's own cached step: the original's is a jit of the original's method,
+    # which would step the original model.
+    out._jitted_step = jax.jit(out._physics_step)
     return out
 
 

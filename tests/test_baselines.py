@@ -176,3 +176,19 @@ def test_bad_types_are_named():
         into_jax.make_controller("gradshoot", task, optimizer="adam")
     with pytest.raises(TypeError, match="ess_target"):
         into_jax.make_controller("into-adaptive", task, ess_target="half")
+
+
+def test_reverse_mode_task_steps_its_own_one_iteration_model():
+    """The copy ``gradshoot`` plans on must step its own model (1 solver iteration), not
+    the original's: only that one is reverse-differentiable through MJX's solver loop.
+    Traced only (``eval_shape``), nothing compiles."""
+    from into_jax.gradshoot import reverse_mode_task
+
+    task = tasks.get("finger_spinner", horizon=4)
+    copy = reverse_mode_task(task, 1)
+    assert copy is not task and int(copy.mj_model.opt.iterations) == 1
+    x, u = task.x0, jnp.zeros(task.nu)
+    grad = jax.eval_shape(jax.grad(lambda u: jnp.sum(copy.step(x, u))), u)
+    assert grad.shape == (task.nu,)
+    with pytest.raises(Exception):  # the original's solver loop has no reverse mode
+        jax.eval_shape(jax.grad(lambda u: jnp.sum(task.step(x, u))), u)
