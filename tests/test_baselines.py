@@ -190,5 +190,5 @@ def test_reverse_mode_task_steps_its_own_one_iteration_model():
     x, u = task.x0, jnp.zeros(task.nu)
     grad = jax.eval_shape(jax.grad(lambda u: jnp.sum(copy.step(x, u))), u)
     assert grad.shape == (task.nu,)
-    with pytest.raises(Exception):  # the original's solver loop has no reverse mode
+    with pytest.raises(ValueError, match="Reverse-mode"):  # the original solver loop
         jax.eval_shape(jax.grad(lambda u: jnp.sum(task.step(x, u))), u)
