@@ -36,6 +36,8 @@ def ps(
     num_samples: int,
     noise_sigma: Any = 0.25,
     use_ilqg: bool = False,
+    proposal_share: float = 0.0,
+    beta: float = 1.0,
     ilqg: ILQGParams | None = None,
 ) -> dict:
     """The predictive-sampling controller: ``ps(task, **hyperparameters)``.
@@ -46,6 +48,10 @@ def ps(
         without iLQG: the plan is never changed; ``K >= 2`` with iLQG).
       noise_sigma: sampling covariance ``Sigma`` (scalar, ``[nu]`` or ``[nu, nu]``).
       use_ilqg: run iLQG first and make ``u_iLQG`` a candidate (iLQG + best-of-K).
+      proposal_share: with ``use_ilqg``, that share of the noisy samples is drawn from
+        iLQG's distribution ``N(u_iLQG, beta Quu^-1)`` (as InTO's ``proposal_share``):
+        the best-of-K control for InTO's mixture proposal.
+      beta: the scale of that distribution's covariance (``> 0``).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults; used with
         ``use_ilqg``).
     """
@@ -57,5 +63,7 @@ def ps(
         k=0.0,
         candidates=True,
         greedy=True,
+        proposal_share=proposal_share,
+        beta=beta,
         ilqg=ilqg,
     )
