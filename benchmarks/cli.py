@@ -80,7 +80,7 @@ Concurrency and interruption. ``run`` (``quick``, ``ablate``) locks ``DIR`` for 
 whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid): a
 second run into the same folder exits with status 2 and "DIR is in use by pid N",
 before it builds any task. A run creates ``DIR`` and its lock file only once every
-check has passed (:class:`benchmarks.store.FolderLock`), so a refused run leaves no
+check has passed (:class:`into_jax_benchmarks.store.FolderLock`), so a refused run leaves no
 folder behind. Temporary files carry the writer's pid and a random suffix
 (``NAME.<pid>.<hex>.tmp``); a run's start removes only those whose process is gone. A
 corrupt ``manifest.json`` is kept beside the new one as ``manifest.json.corrupt-<time>``
@@ -94,13 +94,13 @@ anything is created: names, values (checked, never converted: ``lambda_="0.1"`` 
 string, refused), a key given twice, ``--episode-steps`` with ``--set
 task.episode_steps``, seeds beyond uint32, ``--out`` (empty, a file, not writable, a
 full disk, a ``parts`` that is a file), ``video --fps``/``--camera``, and a pair whose
-memory estimate (:func:`benchmarks.spec.memory_estimate`) exceeds the device's. 1: a
+memory estimate (:func:`into_jax_benchmarks.spec.memory_estimate`) exceeds the device's. 1: a
 failure after that (a pair that raises, a write that fails): one line on stderr saying
 what failed, which parts are kept and the ``--resume`` command; episodes whose part
 could not be written are saved in the system's temporary folder first (the line names
 the file). Any other exception also gives one line (status 1); ``INTO_BENCH_DEBUG=1``
 shows its traceback instead. 130: interrupted. Files are written atomically
-(:func:`benchmarks.store.atomic_write`) but never over a folder, device or FIFO:
+(:func:`into_jax_benchmarks.store.atomic_write`) but never over a folder, device or FIFO:
 ``table --out /dev/null`` writes to the device in place.
 
 Part files are named ``<task>__<label>.jsonl`` (characters outside
@@ -110,16 +110,16 @@ ends in ``~<hash>`` of the full key (the records inside carry the label).
 ``--set`` takes ``method.key=value`` (a controller hyperparameter, e.g.
 ``into.lambda_=0.2``) or ``task.key=value`` (a task override, e.g.
 ``task.horizon=10``). Its values and those of method labels ``name[key=value,...]``
-follow one rule (:func:`benchmarks.spec.parse_value`): JSON (``0.2``, ``true``,
+follow one rule (:func:`into_jax_benchmarks.spec.parse_value`): JSON (``0.2``, ``true``,
 ``[0.1,0.2]``, ``"schur"``), or else a bare word taken as a string (``schur``), so
 ``--set into.covariance=schur`` and ``--set 'into.covariance="schur"'`` are the same;
 anything else exits with status 2 naming the item. Settings are checked by building
 every task and controller before anything runs; a bad one exits with status 2.
 
 Code layout (no import circles; each imports only those before it):
-:mod:`benchmarks.spec` (method labels, ``--set``, the run spec and its fingerprint,
-the ablation design) <- :mod:`benchmarks.store` (the results folder: lock, part
-files, manifest, resume, JSON Lines) <- :mod:`benchmarks.runner` (tasks,
+:mod:`into_jax_benchmarks.spec` (method labels, ``--set``, the run spec and its fingerprint,
+the ablation design) <- :mod:`into_jax_benchmarks.store` (the results folder: lock, part
+files, manifest, resume, JSON Lines) <- :mod:`into_jax_benchmarks.runner` (tasks,
 controllers, the program caches, running the pairs) <- this module (argparse, the
 subcommands, :func:`main`). The names other code imports from here are re-exported.
 """
@@ -134,8 +134,8 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import runner, spec
-from benchmarks.runner import (  # re-exported (tests and older scripts use cli.NAME)
+from into_jax_benchmarks import runner, spec
+from into_jax_benchmarks.runner import (  # re-exported (tests and older scripts use cli.NAME)
     RunOptions,
     build,
     default_label,
@@ -144,7 +144,7 @@ from benchmarks.runner import (  # re-exported (tests and older scripts use cli.
     validate_pairs,
     weight_diagnostics,
 )
-from benchmarks.spec import (  # re-exported
+from into_jax_benchmarks.spec import (  # re-exported
     MAX_PART_STEM,
     SEED_MAX,
     Pair,
@@ -162,7 +162,7 @@ from benchmarks.spec import (  # re-exported
     split_methods,
     to_jsonable,
 )
-from benchmarks.store import (  # re-exported
+from into_jax_benchmarks.store import (  # re-exported
     LOCK_NAME,
     FolderError,
     FolderLock,
@@ -549,7 +549,8 @@ def _prepare_run(
     device=None,
     label: str | None = None,
 ) -> list[dict]:
-    """Checks the arguments, builds the pairs and runs them (:func:`benchmarks.runner.execute`).
+    """Checks the arguments, builds the pairs and runs them
+    (:func:`into_jax_benchmarks.runner.execute`).
 
     Nothing is created until every check passed: the seeds' range, ``--set`` (no key
     twice, no clash with ``--episode-steps``), ``--out`` (:func:`check_out_dir`), a
@@ -562,8 +563,8 @@ def _prepare_run(
     """
     import jax
 
-    import tasks as task_registry
     from into_jax import methods
+    from into_jax import tasks as task_registry
 
     last = args.first_seed + args.seeds - 1
     if last > SEED_MAX:
@@ -659,7 +660,8 @@ def standard_pairs(parser: argparse.ArgumentParser, tasks: str, methods_text: st
 
 
 def ablation_pairs(parser: argparse.ArgumentParser, task: str) -> PairsFn:
-    """The pairs of ``ablate``: InTO's variants (:func:`benchmarks.spec.ablation_specs`)."""
+    """The pairs of ``ablate``: InTO's variants
+    (:func:`into_jax_benchmarks.spec.ablation_specs`)."""
 
     def make(task_registry, methods, task_over, method_over):
         task_names = parse_list(parser, task, task_registry.names(), "tasks", "--task")
@@ -680,7 +682,7 @@ def ablation_pairs(parser: argparse.ArgumentParser, task: str) -> PairsFn:
 
 
 def cmd_run(parser, args, argv) -> int:
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     pairs_fn = standard_pairs(parser, args.tasks, args.methods)
     records = _prepare_run(parser, args, argv, pairs_fn)
@@ -691,8 +693,8 @@ def cmd_run(parser, args, argv) -> int:
 def cmd_quick(parser, args, argv) -> int:
     import jax
 
-    from benchmarks import report
     from into_jax.methods import PAPER_METHODS
+    from into_jax_benchmarks import report
 
     # The paper's four, InTO twice: the recommended settings and the paper's own.
     methods_text = ",".join(["into", "into[paper]", *PAPER_METHODS[1:]])
@@ -705,7 +707,7 @@ def cmd_quick(parser, args, argv) -> int:
 
 
 def cmd_ablate(parser, args, argv) -> int:
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     records = _prepare_run(parser, args, argv, ablation_pairs(parser, args.task))
     print(report.markdown_table(records))
@@ -749,7 +751,7 @@ def seed_ranges(text: str) -> frozenset[int]:
 
 
 def cmd_table(parser, args, argv) -> int:
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     # A folder is known by its resolved path: "base", "base/" and "./base" are one.
     folders: dict[Path, str] = {}
@@ -793,7 +795,7 @@ def cmd_table(parser, args, argv) -> int:
 
 
 def cmd_plot(parser, args, argv) -> int:
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     if args.out is not None and not args.out.strip():
         parser.error("--out: empty; give a folder name")
@@ -837,9 +839,9 @@ def check_camera(parser, task, camera: str | None) -> None:
 
 
 def cmd_video(parser, args, argv) -> int:
-    import tasks as task_registry
-    from benchmarks import video
     from into_jax import methods
+    from into_jax import tasks as task_registry
+    from into_jax_benchmarks import video
 
     if args.task not in task_registry.names():
         parser.error(

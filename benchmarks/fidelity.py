@@ -16,7 +16,7 @@ diagnostics of :class:`into_jax.mpc.StepDiagnostics`: the fraction of greedy ste
 (the cheapest sample got the largest weight), the median ESS, and the medians of
 ``log10`` of the spread of ``S/lambda`` and of the KL terms over the samples.
 
-    python -m benchmarks.fidelity --task cartpole --seeds 5 --episode-steps 800 \\
+    python -m into_jax_benchmarks.fidelity --task cartpole --seeds 5 --episode-steps 800 \\
         --out benchmarks/results/tables/fidelity_cpu_cartpole
 
 ``--resume`` skips groups whose JSON is already in ``--out``; each group's JSON is
@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.runner import weight_diagnostics
+from into_jax_benchmarks.runner import weight_diagnostics
 
 # Row fields, their meaning and the paper's value where a row does not set it.
 FIELDS = ("lambda_", "noise_sigma", "k", "beta", "around_ilqg", "candidates", "ess_target")
@@ -126,7 +126,7 @@ def run_group(task, rows, num_samples, seeds, steps, ess: bool):
         cols["ess_target"] = jnp.asarray([r["ess_target"] for r in rows], jnp.float32)
 
     def episodes(c):
-        controller = into_jax.sampler_controller(
+        controller = into_jax.sampling.sampler_controller(
             task,
             num_samples=num_samples,
             lambda_=c["lambda_"],
@@ -213,7 +213,7 @@ def markdown(summary: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.fidelity", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m into_jax_benchmarks.fidelity", description=__doc__)
     p.add_argument("--task", required=True)
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--episode-steps", type=int, help="budget (default: the task's)")
@@ -233,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     into_jax.enable_compilation_cache()
     overrides = {} if args.costs is None else {"costs": args.costs}
@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
             run_s=run_s,
             device=str(jax.devices()[0]),
             jax=jax.__version__,
-            command=" ".join(["python -m benchmarks.fidelity", *(argv or sys.argv[1:])]),
+            command=" ".join(["python -m into_jax_benchmarks.fidelity", *(argv or sys.argv[1:])]),
         )
         tmp = path.with_suffix(f".tmp{os.getpid()}")
         tmp.write_text(json.dumps(dict(meta=meta, records=recs), indent=1))

@@ -1,6 +1,6 @@
 """Why iLQG's backward pass can fail on a task: the linearised dynamics along a rollout.
 
-    python -m benchmarks.linearization --task finger_spinner [--x64] [--methods ...]
+    python -m into_jax_benchmarks.linearization --task finger_spinner [--x64] [--methods ...]
 
 Rolls the task out from ``x0`` with zero controls and linearises every step by each
 of ``--methods`` (:func:`into_jax.derivatives.linearize`: ``implicit``, iLQG's
@@ -16,7 +16,7 @@ as ``rho^(2T)``: float32 overflows (3.4e38) where float64 (1.8e308) does not.
 Central differences use the relative step ``--fd-eps`` (``1e-6`` suits float64; iLQG's
 ``fd_eps`` default, ``1e-3``, suits float32).
 
-    python -m benchmarks.linearization --task finger_spinner --mpc-step into \
+    python -m into_jax_benchmarks.linearization --task finger_spinner --mpc-step into \
         --methods implicit,jacfwd,central --repeats 20 --rounds 3
 
 times instead one MPC step of that controller (its paper settings, float32, XLA options
@@ -33,7 +33,9 @@ import argparse
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.linearization", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m into_jax_benchmarks.linearization", description=__doc__
+    )
     p.add_argument("--task", default="finger_spinner")
     p.add_argument("--x64", action="store_true", help="float64 (and the recursion in both)")
     p.add_argument("--rows", type=int, default=5, help="time steps to print")
@@ -55,8 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    import tasks
-    from into_jax import derivatives, ilqg, lqr
+    from into_jax import derivatives, ilqg, lqr, tasks
     from into_jax.rollout import rollout
 
     methods = [m.strip() for m in a.methods.split(",") if m.strip()]

@@ -4,9 +4,9 @@ The notebooks' first code cell is tagged ``parameters``; :func:`execute` inserts
 cell tagged ``injected-parameters`` right after it (papermill's convention) that
 assigns the given values, then runs every cell with nbclient in a fresh kernel
 whose working directory is the repository root and whose ``PYTHONPATH`` starts with
-it (so the kernel imports this checkout's ``into_jax`` and ``tasks``)::
+it (so the kernel imports this checkout's ``into_jax`` and ``into_jax.tasks``)::
 
-    python -m benchmarks.notebook_runner benchmarks/notebooks/quickstart.ipynb \\
+    python -m into_jax_benchmarks.notebook_runner benchmarks/notebooks/quickstart.ipynb \\
         --set EPISODE_STEPS=1500 --set "SEEDS=[0, 1, 2]" --save executed.ipynb
 
 Needs ``nbclient``, ``nbformat`` and ``ipykernel`` (the ``test`` extra).

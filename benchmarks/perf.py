@@ -1,6 +1,6 @@
 """Timing of the physics floor, of our parts against it, and of whole episodes.
 
-    python -m benchmarks.perf --tasks cartpole --out perf.json [--plot DIR]
+    python -m into_jax_benchmarks.perf --tasks cartpole --out perf.json [--plot DIR]
 
 Rows (each with its compile time), per task:
 
@@ -174,7 +174,7 @@ PAPER_EPISODE_STEPS = {
 
 
 def paper_step_time(task: str, method: str) -> float | None:
-    from benchmarks.report import PAPER_TABLE_I
+    from into_jax_benchmarks.report import PAPER_TABLE_I
 
     ref = PAPER_TABLE_I.get(task, {}).get(method)
     if ref is None or ref[2] is None or task not in PAPER_EPISODE_STEPS:
@@ -191,7 +191,7 @@ def _write(path, meta, rows):
 
 
 def _write_json(path, obj) -> None:
-    from benchmarks.store import atomic_write
+    from into_jax_benchmarks.store import atomic_write
 
     atomic_write(Path(path), json.dumps(obj, indent=1) + "\n")
 
@@ -332,8 +332,7 @@ def plot(rows: list[dict], folder) -> list[Path]:
 
 
 def main(argv=None):
-    import tasks
-    from into_jax import methods
+    from into_jax import methods, tasks
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="cartpole")

@@ -16,7 +16,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks import store
+from into_jax_benchmarks import store
 
 TASK_ORDER = ("cartpole", "finger_spinner", "push_object", "obstacle_avoidance")
 TASK_TITLES = {

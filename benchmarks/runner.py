@@ -1,9 +1,9 @@
 """Runs ``into-bench`` pairs: builds tasks and controllers, compiles each pair's
 episode program once per process, and runs the unfinished pairs of a results folder.
 
-Layering (no import circles): :mod:`benchmarks.spec` <- :mod:`benchmarks.store` <-
-:mod:`benchmarks.runner` <- :mod:`benchmarks.cli`. This module imports
-:mod:`benchmarks.spec` (pairs, settings, fingerprints) and :mod:`benchmarks.store`
+Layering (no import circles): :mod:`into_jax_benchmarks.spec` <- :mod:`into_jax_benchmarks.store` <-
+:mod:`into_jax_benchmarks.runner` <- :mod:`into_jax_benchmarks.cli`. This module imports
+:mod:`into_jax_benchmarks.spec` (pairs, settings, fingerprints) and :mod:`into_jax_benchmarks.store`
 (the folder); nothing here parses a command line: :func:`execute` takes a
 :class:`RunOptions`.
 
@@ -47,8 +47,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from benchmarks import spec, store
-from benchmarks.spec import Pair, dumps, fingerprint, pair_settings
+from into_jax_benchmarks import spec, store
+from into_jax_benchmarks.spec import Pair, dumps, fingerprint, pair_settings
 
 # Minutes without progress before the watchdog reports (a full-length CPU pair can
 # run ~40 minutes between two progress points: see ``--watchdog-minutes``).
@@ -83,8 +83,8 @@ def build(pair: Pair):
 
     Built once per process and settings (building a task traces an MJX step).
     """
-    import tasks as task_registry
     from into_jax import methods
+    from into_jax import tasks as task_registry
 
     for name, value in pair.task_overrides.items():
         found = _loose_item(value)
@@ -127,8 +127,8 @@ def validate_pairs(
     """Builds every task and controller once; a bad setting exits 2 with its message.
 
     With ``devices`` (the seeds are split over them), a pair whose
-    :func:`benchmarks.spec.memory_estimate` exceeds the first device's memory
-    (:func:`benchmarks.spec.memory_problem`) exits 2 too, naming the setting to lower
+    :func:`into_jax_benchmarks.spec.memory_estimate` exceeds the first device's memory
+    (:func:`into_jax_benchmarks.spec.memory_problem`) exits 2 too, naming the setting to lower
     (``num_samples``, the episode budget) and the bytes, before anything is compiled.
     """
     settings = {}
@@ -769,14 +769,14 @@ def execute(
 
     Everything that can be checked before compiling is checked before the folder is
     created: the devices, every task and controller (and their memory estimate), the
-    parts already there. Only then ``lock`` (a :class:`benchmarks.store.FolderLock`
+    parts already there. Only then ``lock`` (a :class:`into_jax_benchmarks.store.FolderLock`
     the caller entered; default: one taken here) creates the folder and takes the
     lock. With ``opts.batch_variants`` the unfinished pairs run in the groups of
     :func:`group_pairs` (:func:`run_group`); a group of one runs as :func:`run_pair`.
 
     Raises:
       RunFailed: a pair raised while it ran (its finished predecessors are on disk).
-      benchmarks.store.FolderError: a write into the folder failed (the message says
+      into_jax_benchmarks.store.FolderError: a write into the folder failed (the message says
         where the episodes went).
     """
     with contextlib.ExitStack() as stack:

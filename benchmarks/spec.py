@@ -1,8 +1,8 @@
 """What ``into-bench`` runs: method labels, ``--set`` overrides, the run spec and its
 fingerprint.
 
-Layering (no import circles): :mod:`benchmarks.spec` <- :mod:`benchmarks.store` <-
-:mod:`benchmarks.runner` <- :mod:`benchmarks.cli`. This module imports none of the
+Layering (no import circles): :mod:`into_jax_benchmarks.spec` <- :mod:`into_jax_benchmarks.store` <-
+:mod:`into_jax_benchmarks.runner` <- :mod:`into_jax_benchmarks.cli`. This module imports none of the
 other three; it reads only the task and method registries (lazily, inside
 functions, so that importing it does not import JAX).
 
@@ -316,8 +316,8 @@ def method_pairs(parser, task_names, specs, task_over, method_over) -> list[Pair
 
 def _resolve(parser, spec, task_name, task_over, method_over, key, ref: MethodRef, built):
     """The value ``ref`` stands for in ``spec`` on the task ``task_name``."""
-    import tasks as task_registry
     from into_jax import methods
+    from into_jax import tasks as task_registry
 
     if task_name not in built:
         try:
@@ -383,8 +383,8 @@ def effective_hyperparameters(method: str, task, overrides: dict) -> dict[str, A
 
 def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:
     """What the manifest records for a pair (and what ``--resume`` must match)."""
-    import tasks as task_registry
     from into_jax import methods
+    from into_jax import tasks as task_registry
 
     # The settings table's rows of the task are recorded as "defaults", where the task
     # configs held them before tasks/settings.py (so fingerprints stay the same); a

@@ -1,8 +1,8 @@
 """The results folder of ``into-bench``: lock, part files, manifest, resume, JSON Lines.
 
-Layering (no import circles): :mod:`benchmarks.spec` <- :mod:`benchmarks.store` <-
-:mod:`benchmarks.runner` <- :mod:`benchmarks.cli`. This module imports only
-:mod:`benchmarks.spec` (for :class:`~benchmarks.spec.Pair`, ``dumps`` and
+Layering (no import circles): :mod:`into_jax_benchmarks.spec` <- :mod:`into_jax_benchmarks.store` <-
+:mod:`into_jax_benchmarks.runner` <- :mod:`into_jax_benchmarks.cli`. This module imports only
+:mod:`into_jax_benchmarks.spec` (for :class:`~into_jax_benchmarks.spec.Pair`, ``dumps`` and
 ``fingerprint``); it runs nothing and imports JAX only to describe the devices in
 the manifest.
 
@@ -35,7 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.spec import Pair, dumps, fingerprint
+from into_jax_benchmarks.spec import Pair, dumps, fingerprint
 
 LOCK_NAME = ".into-bench.lock"
 

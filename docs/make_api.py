@@ -4,10 +4,11 @@
     python docs/make_api.py --check  # exit 1 if docs/API.md is out of date
 
 Only the standard library (``inspect``): every name of ``into_jax.__all__`` in sorted
-order (functions: signature and docstring; classes: fields and docstring; modules:
-the first paragraph of the module docstring and the signatures and docstrings of
-the functions and classes the module defines), then the task registry ``tasks``.
-Defaults are rendered without memory addresses, so the output is deterministic.
+order (functions: signature and docstring; classes: fields and docstring), then every
+module ``into_jax.<module>`` (the first paragraph of the module docstring and the
+signatures and docstrings of the functions and classes the module defines), then the
+task registry ``into_jax.tasks``. Defaults are rendered without memory addresses, so
+the output is deterministic.
 """
 
 from __future__ import annotations
@@ -129,34 +130,43 @@ def _module_section(label: str, module: types.ModuleType) -> str:
     return out
 
 
+def module_names() -> list[str]:
+    """The package's public modules (``into_jax/<name>.py``, no leading underscore)."""
+    return sorted(p.stem for p in (ROOT / "into_jax").glob("*.py") if not p.stem.startswith("_"))
+
+
 def render() -> str:
     """The full text of ``docs/API.md``."""
     import into_jax
 
-    tasks = importlib.import_module("tasks")
+    tasks = importlib.import_module("into_jax.tasks")
+    for module in (into_jax, tasks):  # not another checkout's install
+        if ROOT not in Path(module.__file__).resolve().parents:
+            raise SystemExit(
+                f"{module.__name__} is imported from {module.__file__}, not from {ROOT}: "
+                "run pip install -e . in this checkout"
+            )
     names = sorted(into_jax.__all__)
+    modules = module_names()
     out = [
         "# API reference\n\n",
         "Generated from the docstrings by `python docs/make_api.py` (do not edit by hand;\n"
         "`python docs/make_api.py --check` fails when this file is out of date).\n\n",
-        "Names of `into_jax.__all__`, then the task registry `tasks`.\n\n",
+        "Names of `into_jax.__all__`, then the modules `into_jax.<module>`, then the task\n"
+        "registry `into_jax.tasks`.\n\n",
         "## Contents\n\n",
     ]
     out += [f"- `into_jax.{n}`\n" for n in names]
-    out.append("- `tasks`\n\n")
-    functions = ""
-    modules = ""
-    for n in names:
-        obj = getattr(into_jax, n)
-        if inspect.ismodule(obj):
-            modules += _module_section(f"into_jax.{n}", obj) + "\n"
-        else:
-            functions += _entry(f"into_jax.{n}", obj, "###") + "\n"
+    out += [f"- module `into_jax.{m}`\n" for m in modules]
+    out.append("- module `into_jax.tasks`\n\n")
+    functions = "".join(_entry(f"into_jax.{n}", getattr(into_jax, n), "###") + "\n" for n in names)
     out.append("## Functions and classes of `into_jax`\n\n" + functions + "\n")
-    out.append(modules)
-    task_section = f"## module `tasks`\n\n{_first_paragraph(tasks)}\n\n"
+    for m in modules:
+        module = importlib.import_module(f"into_jax.{m}")
+        out.append(_module_section(f"into_jax.{m}", module) + "\n")
+    task_section = f"## module `into_jax.tasks`\n\n{_first_paragraph(tasks)}\n\n"
     for n in sorted(["default_config", "get", "names"]):
-        task_section += _entry(f"tasks.{n}", getattr(tasks, n), "###") + "\n"
+        task_section += _entry(f"into_jax.tasks.{n}", getattr(tasks, n), "###") + "\n"
     out.append(task_section)
     text = "".join(out)
     text = re.sub(r"\n{3,}", "\n\n", text).rstrip("\n") + "\n"

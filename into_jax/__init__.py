@@ -2,7 +2,11 @@
 
 Public API::
 
-    import into_jax, tasks
+    import jax
+
+    import into_jax
+    from into_jax import tasks
+
     task = tasks.get("cartpole")
     controller = into_jax.make_controller("into", task)
     episode = jax.jit(
@@ -11,59 +15,62 @@ Public API::
     )
     result = episode(task.x0, jax.random.PRNGKey(0))
 
-Names: ``into_jax.into``, ``mppi``, ``naive``, ``ps``, ``cem``, ``gradshoot`` and
-``into_adaptive`` are the controller factories (functions: ``into_jax.into(task, ...)``
-is a documented call); their modules stay importable (``from into_jax.into import
-into``). The sampling machinery four of them share is the module ``into_jax.sampling``
-(``sampler_controller``, ``SamplerInfo``, ``StepSamples``). Every other name is a
-module, ``into_jax.ilqg`` included
-(``ilqg.solve``, ``ilqg.make_params``; its factory is ``ilqg_controller``). One rule
-for all would break documented calls; ``docs/DESIGN.md`` says which.
+Names: the package exports functions and types (``__all__``), and every module is
+``into_jax.<module>``: no package-level name hides a module. A method is built by its
+registry name (``make_controller("ilqg", task)``), or with its factory imported from
+its module (``from into_jax.into import into``). ``docs/DESIGN.md``, "Names at the
+package level".
 """
 
-from into_jax._mjx_import import import_mjx_quietly
+from into_jax import _mjx_import
 
-import_mjx_quietly()  # before any module below imports mujoco.mjx
+_mjx_import.import_mjx_quietly()  # before any module below imports mujoco.mjx
 
-from into_jax import (
+# Every module, so that ``into_jax.<module>`` is bound after ``import into_jax``.
+from into_jax import (  # noqa: F401
     adaptive,
+    cache,
+    cem,
     checks,
     compiler,
+    controller,
     derivatives,
     dynamics,
+    gradshoot,
     ilqg,
     inspection,
+    into,
     lqr,
+    methods,
     mixing,
     mpc,
+    mppi,
+    naive,
     plotting,
+    problem,
+    ps,
     render,
     rollout,
     sampler,
     sampling,
     sharding,
+    small_linalg,
+    task,
     temperature,
     weights,
 )
-from into_jax.adaptive import into_adaptive
 from into_jax.cache import enable_compilation_cache
-from into_jax.cem import cem
 from into_jax.compiler import compiler_options
 from into_jax.controller import Controller, PlanState, Prediction, shift_plan
-from into_jax.gradshoot import gradshoot
 from into_jax.ilqg import ILQGResult
-from into_jax.ilqg import ilqg as ilqg_controller
-from into_jax.inspection import Reweighted, StepSamples, inspect_step, reweight
-from into_jax.into import into
+from into_jax.inspection import Reweighted, inspect_step, reweight
 from into_jax.methods import hyperparameters, make_controller
 from into_jax.methods import names as method_names
 from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
-from into_jax.mppi import mppi
-from into_jax.naive import naive
-from into_jax.ps import ps
+from into_jax.problem import Problem
 from into_jax.render import render_frames
 from into_jax.rollout import Trajectory
-from into_jax.sampling import SamplerInfo, sampler_controller
+from into_jax.sampling import SamplerInfo, StepSamples
 from into_jax.sharding import run_episodes_sharded
 from into_jax.task import Task, make_task
 
@@ -73,52 +80,26 @@ __all__ = [
     "ILQGResult",
     "PlanState",
     "Prediction",
+    "Problem",
     "Reweighted",
     "SamplerInfo",
     "StepSamples",
     "Task",
     "Trajectory",
-    "adaptive",
-    "cem",
-    "checks",
-    "compiler",
     "compiler_options",
-    "derivatives",
-    "dynamics",
     "enable_compilation_cache",
-    "gradshoot",
     "hyperparameters",
-    "ilqg",
-    "ilqg_controller",
     "inspect_step",
-    "inspection",
-    "into",
-    "into_adaptive",
-    "lqr",
     "make_controller",
     "make_mpc_step",
     "make_task",
     "method_names",
-    "mixing",
-    "mpc",
-    "mppi",
-    "naive",
-    "plotting",
-    "ps",
-    "render",
     "render_frames",
     "reweight",
-    "rollout",
     "run_episode",
     "run_episodes",
     "run_episodes_sharded",
-    "sampler",
-    "sampler_controller",
-    "sampling",
     "seed_inputs",
-    "sharding",
     "shift_plan",
-    "temperature",
-    "weights",
 ]
 __version__ = "0.1.0"

@@ -47,14 +47,9 @@ from __future__ import annotations
 
 from typing import Any
 
-# The rule's arithmetic is the leaf module into_jax.mixing (sampling.py uses it, and
-# this module's into_adaptive is a configuration of sampling.py's sampler_controller); the
-# names below stay importable from here, where they used to live.
-from into_jax.checks import check_beta_max_factor as check_beta_max_factor
-from into_jax.checks import check_unit as check_unit
+# The rule's arithmetic is the leaf module into_jax.mixing: sampling.py uses it, and
+# this module's into_adaptive is a configuration of sampling.py's sampler_controller.
 from into_jax.ilqg import ILQGParams
-from into_jax.mixing import MixingInfo as MixingInfo
-from into_jax.mixing import agreement_mixing as agreement_mixing
 from into_jax.sampling import sampler_method
 
 

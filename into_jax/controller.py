@@ -18,11 +18,6 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-# The argument checks live in the leaf module into_jax.checks; they stay importable
-# from here, where they used to live.
-from into_jax.checks import check_choice as check_choice
-from into_jax.checks import check_int as check_int
-from into_jax.checks import check_positive as check_positive
 from into_jax.rollout import Trajectory
 from into_jax.task import Task
 

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from into_jax import methods, sampler
+from into_jax import methods, sampler, weights
 from into_jax.controller import PlanState
 from into_jax.sampling import StepSamples
 from into_jax.task import Task
@@ -98,10 +98,10 @@ def reweight(
     logw = sampler.log_weights(
         samples.costs, samples.V, samples.U_m, samples.noise_precision, lam, kk, u_c, precision_c
     )
-    w, _ = sampler.normalize(logw)
+    w, _ = weights.normalize(logw)
     return Reweighted(
         log_weights=logw,
         weights=w,
-        ess=sampler.effective_sample_size(w),
+        ess=weights.effective_sample_size(w),
         U=jnp.einsum("k,ktu->tu", w, samples.V),
     )

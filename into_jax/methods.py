@@ -6,8 +6,8 @@ built-in eight below; a user's own method registers the same way and is then kno
 
 The per-(task, method) settings table :data:`SETTINGS` supplies the paper's
 hyperparameters (the ``"paper"`` preset's base): it is filled by
-:func:`register_settings`, for the bundled tasks by the ``tasks`` package
-(``tasks/settings.py``; this library never imports ``tasks``). A task's own
+:func:`register_settings`; a bundled task registers its rows when it is built
+(``into_jax.tasks.settings``; this library never imports ``into_jax.tasks``). A task's own
 ``Task.defaults[method]``, where it has one, replaces the table's entry for that task
 (:func:`task_settings`); keyword overrides win over both.
 
@@ -106,7 +106,7 @@ def paper_methods() -> tuple[str, ...]:
 
 
 # The per-(task, method) table of the paper's settings: (task name, method) -> settings.
-# Filled by register_settings (the tasks package registers the bundled tasks' rows).
+# Filled by register_settings (building a bundled task registers its rows).
 SETTINGS: dict[tuple[str, str], dict[str, Any]] = {}
 
 
@@ -212,7 +212,8 @@ def hyperparameters(
     Examples:
       Building the task loads its model (about a second); nothing is compiled.
 
-      >>> import into_jax, tasks
+      >>> import into_jax
+      >>> from into_jax import tasks
       >>> task = tasks.get("cartpole")
       >>> into_jax.hyperparameters("mppi", task)
       {'num_samples': 3, 'lambda_': 0.1, 'noise_sigma': 0.25}
@@ -253,7 +254,8 @@ def make_controller(
     Examples:
       A misspelt hyperparameter is refused before anything is built:
 
-      >>> import into_jax, tasks
+      >>> import into_jax
+      >>> from into_jax import tasks
       >>> into_jax.make_controller("mppi", tasks.get("cartpole"), lamda=0.2)
       Traceback (most recent call last):
       ...

@@ -56,11 +56,11 @@ from into_jax.checks import (
     check_ess_target,
     check_int,
     check_positive,
-    is_traced,  # also re-exported from here
+    is_traced,
 )
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
-from into_jax.weights import (  # also re-exported from here
+from into_jax.weights import (
     cost_differences,
     effective_sample_size,
     finite_range,

@@ -161,7 +161,7 @@ def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
     ``covariance``: ``"quu"``, ``"schur"``, or a traced bool (``True``: ``"schur"``),
     for which both forms are computed and one is selected.
     """
-    if sampler.is_traced(covariance):
+    if is_traced(covariance):
         (h_q, ok_q), (h_s, ok_s) = (ilqg_precision(result, beta, c) for c in ("quu", "schur"))
         schur = jnp.asarray(covariance, bool)
         return jnp.where(schur, h_s, h_q), jnp.where(schur, ok_s, ok_q)
@@ -384,7 +384,7 @@ def _configure(task: Task, kw: dict) -> _Config:
         k=k,
         beta=beta,
         noise=sampler.make_noise(kw["noise_sigma"], task.nu),
-        params=ilqg_config(kw["ilqg"], kw["ilqg_kwargs"]),
+        params=ilqg_config(kw["ilqg"]),
         covariance=covariance,
         ess_target=ess_target,
         ilqg_maybe=ilqg_maybe,
@@ -703,7 +703,6 @@ def sampler_controller(
     proposal_share: float = 0.0,
     polish: bool = False,
     ilqg: ilqg_lib.ILQGParams | None = None,
-    ilqg_kwargs: dict | None = None,
     ess_target: float | None = None,
     mixing: str = "fixed",
     k_min: float = 0.0,
@@ -764,8 +763,7 @@ def sampler_controller(
     and ignores it where off). Range checks only run on concrete values.
 
     ``ilqg``: iLQG's settings (:class:`~into_jax.ilqg.ILQGParams`, checked by
-    :func:`~into_jax.ilqg.make_params`; ``None``: its defaults). ``ilqg_kwargs``, flat
-    keywords of ``make_params``, replace fields of ``ilqg``.
+    :func:`~into_jax.ilqg.make_params`; ``None``: its defaults).
 
     ``merge_rollouts`` (a speed switch; results are the same): when the samples do not
     depend on iLQG (``sample_around="previous"``), roll them out in the same batch as
@@ -933,7 +931,7 @@ def complete_form(form: dict) -> dict:
     if missing:
         raise TypeError(f"form: missing the keyword {missing[0]!r} of sampler_controller")
     full = {**full, **form}
-    full["ilqg"], full["ilqg_kwargs"] = ilqg_config(full["ilqg"], full["ilqg_kwargs"]), None
+    full["ilqg"] = ilqg_config(full["ilqg"])
     return full
 
 

@@ -15,8 +15,8 @@ step, and two costs over a trajectory ``(x_0..x_T, u_0..u_{T-1})``:
   where ``data_t`` is the ``mjx.Data`` that produced ``x_t``. (The term of ``x_0``
   would be the same for every sample and cancels in the weights.)
 
-Build tasks from any MJCF with :func:`make_task`; the paper's four live in the
-``tasks`` package.
+Build tasks from any MJCF with :func:`make_task`; the paper's four live in
+:mod:`into_jax.tasks`.
 """
 
 from __future__ import annotations

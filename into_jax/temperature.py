@@ -48,7 +48,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from into_jax.checks import check_ess_target  # also re-exported from here
+from into_jax.checks import check_ess_target
 from into_jax.weights import effective_sample_size, normalize
 
 

@@ -2,9 +2,10 @@
 
 One row per (task, method), like mujoco_playground's ``config/``: the ``"paper"``
 preset's base in :func:`into_jax.hyperparameters` and :func:`into_jax.make_controller`
-(the ``"recommended"`` preset overlays it; keyword overrides win over both). The
-``tasks`` package registers every row into :data:`into_jax.methods.SETTINGS` when it
-is imported (the library never imports ``tasks``: it only reads the table).
+(the ``"recommended"`` preset overlays it; keyword overrides win over both). Building
+a bundled task registers its rows into :data:`into_jax.methods.SETTINGS`
+(:func:`register`; the library never imports ``into_jax.tasks``: it only reads the
+table). Importing this module changes nothing.
 
 ``into``, ``mppi``, ``naive``, ``ilqg``: the paper's settings of its four methods
 (``K``, ``lambda``, ``beta``, ``k``, ``Sigma``). Beyond the paper: ``into-adaptive``
@@ -72,7 +73,7 @@ def paper_settings(task_name: str, method: str) -> dict[str, Any]:
     """The table's row for ``method`` on the task ``task_name`` (a fresh dict).
 
     Examples:
-      >>> from tasks.settings import paper_settings
+      >>> from into_jax.tasks.settings import paper_settings
       >>> paper_settings("cartpole", "mppi")
       {'num_samples': 3, 'lambda_': 0.1, 'noise_sigma': 0.25}
       >>> paper_settings("push_object", "into")["num_samples"]
@@ -90,10 +91,26 @@ def paper_settings(task_name: str, method: str) -> dict[str, Any]:
     return dict(rows[method])
 
 
-def register() -> None:
-    """Registers every row into :data:`into_jax.methods.SETTINGS` (``tasks`` does, on import)."""
+def register(task_name: str | None = None) -> None:
+    """Registers the rows of the task ``task_name`` (``None``: every bundled task) into
+    :data:`into_jax.methods.SETTINGS`, keeping any row already registered for that task
+    and method. Idempotent; each bundled task's ``make`` calls it with its own name.
+
+    Examples:
+      >>> from into_jax import methods
+      >>> from into_jax.tasks.settings import register
+      >>> register("cartpole")
+      >>> methods.SETTINGS["cartpole", "mppi"]
+      {'num_samples': 3, 'lambda_': 0.1, 'noise_sigma': 0.25}
+    """
     from into_jax import methods
 
-    for task_name, rows in PAPER_SETTINGS.items():
-        for method, settings in rows.items():
-            methods.register_settings(task_name, method, settings)
+    names = list(PAPER_SETTINGS) if task_name is None else [task_name]
+    for name in names:
+        if name not in PAPER_SETTINGS:
+            raise ValueError(
+                f"task_name: no settings for {name!r}; known: {', '.join(PAPER_SETTINGS)}"
+            )
+        for method, settings in PAPER_SETTINGS[name].items():
+            if (name, method) not in methods.SETTINGS:
+                methods.register_settings(name, method, settings)

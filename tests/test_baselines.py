@@ -16,10 +16,10 @@ import pytest
 from fast_compile import fast_jit
 
 import into_jax
-import tasks
+from into_jax import tasks
 from into_jax.gradshoot import make_value_and_grad, reverse_mode_task
 from into_jax.task import load_mjcf
-from tasks import cartpole
+from into_jax.tasks import cartpole
 
 NEW_METHODS = ("into-adaptive", "ps", "cem", "gradshoot")
 SEEDS = (0, 1, 2)

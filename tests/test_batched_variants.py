@@ -20,10 +20,10 @@ import pytest
 from fast_compile import fast_jit
 from linear_models import point_mass_goal_task
 
-import into_jax
-from benchmarks import cli, runner
-from benchmarks.spec import pair_settings, part_stem
 from into_jax.controller import PlanState
+from into_jax.into import into
+from into_jax_benchmarks import cli, runner
+from into_jax_benchmarks.spec import pair_settings, part_stem
 
 # The paper's preset (no zero-noise candidates): with the candidates on, K = 3 and
 # lambda = 0.1 on the cartpole, every ablate variant gives the same episodes (the
@@ -159,8 +159,8 @@ def test_ablation_variants_form_one_group():
     methods of a task with one sample count (iLQG joins them); pairs that differ in
     something static (the count, a vector noise_sigma, the mixing rule, a method that
     is not a sampler) do not."""
-    import tasks as task_registry
     from into_jax import methods
+    from into_jax import tasks as task_registry
 
     parser = cli.build_parser()
     task = task_registry.get("cartpole")
@@ -226,7 +226,7 @@ def test_traced_covariance_equals_the_static_one():
     key = jax.random.PRNGKey(7)
 
     def explain(covariance):
-        c = into_jax.into(task, num_samples=8, lambda_=2.0, beta=0.5, k=0.7, covariance=covariance)
+        c = into(task, num_samples=8, lambda_=2.0, beta=0.5, k=0.7, covariance=covariance)
         return c.explain(PlanState(U0), X, key)
 
     static = fast_jit(lambda: [explain(c) for c in ("quu", "schur")])()
@@ -240,4 +240,4 @@ def test_traced_covariance_equals_the_static_one():
         np.testing.assert_allclose(t.weights, s.weights, rtol=1e-5, atol=1e-7)
         np.testing.assert_allclose(t.plan, s.plan, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="covariance"):
-        into_jax.into(task, num_samples=8, lambda_=2.0, beta=0.5, covariance="bogus")
+        into(task, num_samples=8, lambda_=2.0, beta=0.5, covariance="bogus")

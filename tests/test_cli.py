@@ -1,8 +1,8 @@
-"""Tests of ``into-bench`` (benchmarks.cli): run, resume, table, plot, video, bad args,
+"""Tests of ``into-bench`` (into_jax_benchmarks.cli): run, resume, table, plot, video, bad args,
 and errors after validation (one line, nothing lost, nothing created by a refused run,
 special files left alone, one folder however spelt).
 
-Everything calls ``benchmarks.cli.main`` in-process so that traced and compiled
+Everything calls ``into_jax_benchmarks.cli.main`` in-process so that traced and compiled
 programs are shared between tests (tracing MJX costs far more than compiling it).
 The run tests use two cheap pairs on a tiny cartpole: ``mppi`` and
 ``mppi[num_samples=4]``; ``tests/data/small_results`` (a real tiny run of all four
@@ -24,7 +24,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from benchmarks import cli, report, runner, spec, store, video
+from into_jax_benchmarks import cli, report, runner, spec, store, video
 
 DATA = Path(__file__).parent / "data" / "small_results"
 TINY = ["--set", "task.horizon=5", "--set", "task.episode_steps=8"]
@@ -322,8 +322,7 @@ def test_a_bad_value_exits_2_naming_the_item(raw, capsys):
 
 
 def test_into_paper_preset_is_the_papers_settings_exactly():
-    import tasks
-    from into_jax import methods
+    from into_jax import methods, tasks
 
     paper = {
         "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
@@ -355,8 +354,7 @@ def test_into_paper_preset_is_the_papers_settings_exactly():
 
 
 def test_ablation_variants():
-    import tasks
-    from into_jax import methods
+    from into_jax import methods, tasks
 
     specs = cli.ablation_specs(tasks.get("cartpole"), methods, {})
     assert specs[0] == "into"
@@ -479,7 +477,7 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
     args = parser.parse_args(
         ["run", "--tasks", "cartpole", "--methods", "all", "--out", "x", "--seeds", "1"]
     )
-    import tasks as task_registry
+    from into_jax import tasks as task_registry
 
     pairs = cli.standard_pairs(parser, args.tasks, args.methods)(task_registry, methods, {}, {})
     assert [p.method for p in pairs] == [
@@ -504,7 +502,7 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
 
 
 def test_claim_verdicts_need_every_task_to_hold_outright():
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     tasks_all = report.TASK_ORDER
     assert report._verdict(True, list(tasks_all), tasks_all) == report.HOLDS
@@ -522,9 +520,8 @@ def test_committed_full_tables_keep_their_settings(folder):
     # They were made with iLQG's jacfwd linearisation, the default then: with it named,
     # today's settings are theirs; with today's default ("implicit") the methods that
     # run iLQG differ in that one key, so `--resume` reruns them (their results change).
-    import tasks
-    from benchmarks import spec
-    from into_jax import methods
+    from into_jax import methods, tasks
+    from into_jax_benchmarks import spec
 
     root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
     pairs = json.loads((root / "manifest.json").read_text())["pairs"]
@@ -923,7 +920,7 @@ def test_two_spellings_of_one_folder_are_one_folder(tmp_path, capsys):
 
 # -- the report's intervals and decisions (issue 24) ------------------------------------------
 def _rows(costs_a, ok_a, costs_b, ok_b, seeds_b=None):
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     def recs(label, costs, ok, seeds):
         return [
@@ -940,7 +937,7 @@ def _rows(costs_a, ok_a, costs_b, ok_b, seeds_b=None):
 
 
 def test_bootstrap_comparison_pairs_seeds_and_brackets_the_estimate():
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     # a is half of b on every seed: the paired ratio is exactly 0.5 in every resample.
     a, b = _rows([1.0, 2.0, 3.0, 4.0], [True] * 4, [2.0, 4.0, 6.0, 8.0], [True] * 4)
@@ -964,7 +961,7 @@ def test_bootstrap_comparison_pairs_seeds_and_brackets_the_estimate():
 
 
 def test_table_filters_seeds_and_renders_decisions(tmp_path):
-    from benchmarks import report
+    from into_jax_benchmarks import report
 
     base = dict(
         task="cartpole", method="into", label="into", success=True, cost=1.0, planning_time_s=1.0

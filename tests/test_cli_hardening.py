@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import cli, runner
+from into_jax_benchmarks import cli, runner
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).parent / "data" / "small_results"
@@ -192,7 +192,7 @@ def test_second_run_into_a_locked_folder_exits_2(command, held_lock, monkeypatch
     def no_build(*args, **kwargs):
         raise AssertionError("built a task before taking the lock")
 
-    import tasks
+    from into_jax import tasks
 
     monkeypatch.setattr(runner, "build", no_build)
     monkeypatch.setattr(tasks, "get", no_build)
@@ -213,7 +213,7 @@ def test_second_run_into_a_locked_folder_exits_2(command, held_lock, monkeypatch
 
 def test_lock_held_by_this_process_stops_a_cli_subprocess(tmp_path):
     """The other direction: this process holds the lock the CLI takes; ``python -m
-    benchmarks.cli run`` in a second process exits 2 naming our pid."""
+    into_jax_benchmarks.cli run`` in a second process exits 2 naming our pid."""
     out = tmp_path / "mine"
     out.mkdir()
     parser = cli.build_parser()
@@ -221,7 +221,7 @@ def test_lock_held_by_this_process_stops_a_cli_subprocess(tmp_path):
     with cli.lock_folder(parser, out) as lock:
         assert lock.read_text().strip() == str(os.getpid())
         proc = subprocess.run(
-            [sys.executable, "-m", "benchmarks.cli", *RUN, "--out", str(out)],
+            [sys.executable, "-m", "into_jax_benchmarks.cli", *RUN, "--out", str(out)],
             cwd=ROOT,
             env=env,
             capture_output=True,

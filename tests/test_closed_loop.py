@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import into_jax
-import tasks
+from into_jax import tasks
 
 SEEDS = (0, 1, 2)
 CONFIGS = {

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import into_jax
-import tasks
-from into_jax import compiler, derivatives, rollout
+from into_jax import compiler, derivatives, rollout, tasks
 
 
 @pytest.fixture(scope="module")

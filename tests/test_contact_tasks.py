@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from fast_compile import fast_jit
 
-import tasks
+from into_jax import tasks
 from into_jax.rollout import rollout
-from tasks import finger_spinner, obstacle_avoidance, push_object
+from into_jax.tasks import finger_spinner, obstacle_avoidance, push_object
 
 MODULES = {
     "finger_spinner": finger_spinner,

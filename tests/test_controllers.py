@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import into_jax
-import tasks
+from into_jax import tasks
 from into_jax.cem import CEMInfo
 from into_jax.gradshoot import GradShootInfo
 from into_jax.ilqg import ILQGInfo

@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 from fast_compile import fast_jit
 
-import tasks
-from into_jax import derivatives, ilqg
+from into_jax import derivatives, ilqg, tasks
 from into_jax.task import make_task
-from tasks import cartpole
+from into_jax.tasks import cartpole
 
 POINTS = [
     ([0.0, np.pi, 0.0, 0.0], [0.3]),
@@ -272,7 +271,7 @@ def finger_x64():
     """The finger at ``x0`` (spinner at rest, sticking), x64: the task, ``x0``, zero
     controls and the column d(x')/d(omega_spinner) by central differences of the MJX
     step (one compile, the 2 perturbed steps in a vmap)."""
-    from tasks import finger_spinner
+    from into_jax.tasks import finger_spinner
 
     with jax.enable_x64(True):
         task = finger_spinner.make()
@@ -308,7 +307,7 @@ def test_jacfwd_of_the_finger_step_at_rest_matches_central_differences_x64(finge
     # d(omega')/d(omega) = 0.142; jacfwd through MJX's solver gives -6.625 (it
     # differentiates no solver iteration: the warm start is the solution), an
     # unstable linear model whose product over 75 steps (10^61.6) overflows iLQG's
-    # float32 Riccati recursion (python -m benchmarks.linearization --task
+    # float32 Riccati recursion (python -m into_jax_benchmarks.linearization --task
     # finger_spinner --x64). Strict: when MJX's derivative is fixed this passes.
     task, x, u = finger_x64["task"], finger_x64["x"], finger_x64["u"]
     with jax.enable_x64(True):
@@ -324,7 +323,7 @@ def test_ilqg_backward_pass_at_the_finger_start_succeeds_at_the_first_mu():
     # backward_pass_ok is its outcome. (From x0 with U = 0 the finger is out of
     # contact, the plan cannot move the spinner, nothing is predicted, no step is
     # accepted, and mu rises once.)
-    from tasks import finger_spinner
+    from into_jax.tasks import finger_spinner
 
     task = finger_spinner.make()
     mu_init = ilqg.ILQGParams().mu_init

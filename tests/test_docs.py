@@ -24,9 +24,9 @@ DOCTESTED = [
     "into_jax.sampler",
     "into_jax.small_linalg",
     "into_jax.weights",
-    "tasks",
+    "into_jax.tasks",
     "into_jax.sampling",
-    "benchmarks.spec",
+    "into_jax_benchmarks.spec",
 ]
 
 

@@ -7,13 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import tasks
-from benchmarks import report
-from into_jax import methods
+from into_jax import methods, tasks
 from into_jax.controller import Controller
 from into_jax.ilqg import ILQGParams, make_params
 from into_jax.mppi import mppi
-from tasks.settings import paper_settings
+from into_jax.tasks.settings import paper_settings
+from into_jax_benchmarks import report
 
 
 @pytest.fixture

@@ -1,7 +1,7 @@
 """The notebooks of ``benchmarks/notebooks`` run top to bottom with small parameters.
 
 Each test executes one notebook with nbclient in a fresh kernel (cwd = repository
-root, this checkout first on ``PYTHONPATH``; :mod:`benchmarks.notebook_runner`), with
+root, this checkout first on ``PYTHONPATH``; :mod:`into_jax_benchmarks.notebook_runner`), with
 the parameter cell overridden, and checks the figures it saved and showed.
 
 Kept cheap for CI: cartpole only; the quickstart's InTO episode is the README
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import into_jax
-import tasks
-from benchmarks import notebook_runner
+from into_jax import tasks
+from into_jax_benchmarks import notebook_runner
 
 NOTEBOOKS = notebook_runner.NOTEBOOKS
 TIMEOUT = 900  # seconds per cell

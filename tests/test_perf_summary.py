@@ -1,8 +1,8 @@
-"""``benchmarks.perf``'s ratios and ``--json`` summary, on synthetic rows (no timing)."""
+"""``into_jax_benchmarks.perf``'s ratios and ``--json`` summary, on synthetic rows (no timing)."""
 
 import json
 
-from benchmarks import perf
+from into_jax_benchmarks import perf
 
 
 def _rows():

@@ -109,7 +109,7 @@ def test_plot_frames_filmstrip(tmp_path):
 
 
 def test_render_frames_headless():
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get("cartpole")
     X = np.array([[0.0, np.pi, 0, 0], [0.3, 2.0, 0, 0], [-0.3, 0.0, 0, 0]])

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from into_jax import sampler
+from into_jax import sampler, weights
 
 
 def _spd(rng, n, lo=1.0, hi=6.0):
@@ -88,11 +88,11 @@ def _mixture_and_plain_weights(d, k, n, share):
         prop = sampler.ilqg_proposal(u_c, jnp.asarray(d["H"]), d["beta"])
         V, used = sampler.sample_mixture(key_mix, U_m, noise, prop, num_q, num_c)
         args = (cost(V), V, U_m, noise.precision, d["lam"], k, u_c, P_c)
-        w_mix = sampler.normalize(sampler.log_weights(*args, proposal=prop, share=s))[0]
-        w_bad = sampler.normalize(sampler.log_weights(*args))[0]  # q's weights
+        w_mix = weights.normalize(sampler.log_weights(*args, proposal=prop, share=s))[0]
+        w_bad = weights.normalize(sampler.log_weights(*args))[0]  # q's weights
         Vq = U_m + jax.random.normal(key_q, V.shape, V.dtype) @ noise.chol.T
         lw_q = sampler.log_weights(cost(Vq), Vq, U_m, noise.precision, d["lam"], k, u_c, P_c)
-        return V, used, w_mix, w_bad, Vq, sampler.normalize(lw_q)[0]
+        return V, used, w_mix, w_bad, Vq, weights.normalize(lw_q)[0]
 
     out = run(jax.random.PRNGKey(0), jax.random.PRNGKey(1))
     return (num_q, num_c, s), [np.asarray(x) for x in out]

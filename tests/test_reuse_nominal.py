@@ -16,6 +16,7 @@ import into_jax
 from into_jax import ilqg as ilqg_lib
 from into_jax.controller import PlanState, Prediction, shift_plan
 from into_jax.mpc import nominal_reused
+from into_jax.mppi import mppi
 from into_jax.rollout import rollout, shift_rollout
 
 T = 6
@@ -62,7 +63,7 @@ def _ilqg(task, reuse):
 def _into(task, reuse):
     # One-hot weights (tiny lambda) with the zero-noise candidates: the plan is a
     # rolled-out member bit for bit, so a valid prediction exists after every step.
-    return into_jax.sampler_controller(
+    return into_jax.sampling.sampler_controller(
         task,
         num_samples=6,
         lambda_=1e-4,
@@ -138,6 +139,6 @@ def test_a_state_without_prediction_stays_without(task):
     _, state, info = fast_jit(c.step)(PlanState(jnp.zeros((T, 2))), X0, jax.random.PRNGKey(0))
     assert state.prediction is None and not bool(info.ilqg.nominal_reused)
     assert _into(task, False).init().prediction is None
-    assert into_jax.mppi(task, num_samples=4, lambda_=1.0).init().prediction is None
+    assert mppi(task, num_samples=4, lambda_=1.0).init().prediction is None
     with pytest.raises(TypeError, match="reuse_nominal"):
         ilqg_lib.ilqg(task, reuse_nominal="yes")

@@ -12,8 +12,7 @@ import pytest
 from fast_compile import fast_jit
 from mujoco import mjx
 
-import tasks
-from into_jax import dynamics
+from into_jax import dynamics, tasks
 
 
 def _random_data(task, n, seed):

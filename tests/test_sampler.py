@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from into_jax import sampler
+from into_jax import sampler, weights
 
 K, T, NU = 64, 5, 2
 
@@ -25,7 +25,7 @@ def draws():
 
 
 def _weights(log_w):
-    return np.asarray(sampler.normalize(jnp.asarray(log_w))[0])
+    return np.asarray(weights.normalize(jnp.asarray(log_w))[0])
 
 
 def test_k0_equals_williams_mppi_weights_x64(draws):
@@ -66,13 +66,13 @@ def test_constant_added_to_cost_changes_nothing(draws, k):
 
 
 def test_normalize_is_stable_and_excludes_nonfinite():
-    w, valid = sampler.normalize(jnp.array([-1e3, -1e3 + 1.0, jnp.nan, -jnp.inf]))
+    w, valid = weights.normalize(jnp.array([-1e3, -1e3 + 1.0, jnp.nan, -jnp.inf]))
     assert bool(valid)
     np.testing.assert_allclose(w, [1 / (1 + np.e), np.e / (1 + np.e), 0, 0], rtol=1e-6)
-    w, valid = sampler.normalize(jnp.array([jnp.nan, jnp.nan]))
+    w, valid = weights.normalize(jnp.array([jnp.nan, jnp.nan]))
     assert not bool(valid) and bool(jnp.all(jnp.isfinite(w)))
-    assert float(sampler.effective_sample_size(jnp.full(8, 1 / 8))) == pytest.approx(8.0)
-    assert float(sampler.effective_sample_size(jnp.eye(8)[0])) == pytest.approx(1.0)
+    assert float(weights.effective_sample_size(jnp.full(8, 1 / 8))) == pytest.approx(8.0)
+    assert float(weights.effective_sample_size(jnp.eye(8)[0])) == pytest.approx(1.0)
 
 
 def test_weigh_shapes():
@@ -112,7 +112,7 @@ def test_weighted_mean_converges_to_gaussian_target_x64(k):
     S = np.einsum("nti,ij,ntj->n", V - a, W, V - a)
     with jax.enable_x64(True):
         lw = jax.jit(sampler.log_weights)(S, V, U_m, prec, lam, k, u_c, P_c)
-        w, valid = sampler.normalize(lw)
+        w, valid = weights.normalize(lw)
         w = np.asarray(w)
     assert bool(valid)
     mean = np.einsum("n,nti->ti", w, V)
@@ -195,7 +195,7 @@ def test_per_step_costs_give_float64_weights_in_float32_at_1e10(big_costs, varia
     assert out.weights.dtype == jnp.float32
     ref, D_ref = _reference_weights_f64(d, steps, lam)
     # The cost differences themselves: exact for "state", to float32 rounding of O(10).
-    np.testing.assert_allclose(sampler.cost_differences(jnp.asarray(steps)), D_ref, atol=1e-5)
+    np.testing.assert_allclose(weights.cost_differences(jnp.asarray(steps)), D_ref, atol=1e-5)
     np.testing.assert_allclose(out.weights, ref, rtol=2e-5, atol=0)
     assert 5.0 < float(out.ess) < 0.5 * KC  # the weights are neither uniform nor one-hot
 
@@ -211,22 +211,22 @@ def test_old_formula_on_float32_totals_loses_the_gaussian_terms(big_costs):
     totals = jnp.asarray(steps).sum(axis=1)
     assert np.unique(np.asarray(totals)).size == 1  # the control costs are rounded away
     prior = sampler.prior_log_weights(V, U_m, noise.precision, d["k"], u_c, d["H"] / d["beta"])
-    w_old, _ = sampler.normalize(-totals / lam + prior)
+    w_old, _ = weights.normalize(-totals / lam + prior)
     np.testing.assert_array_equal(np.asarray(w_old), np.full(KC, 1.0 / KC, np.float32))
     ref, _ = _reference_weights_f64(d, steps, lam)
     assert np.max(np.abs(np.asarray(w_old) - ref)) > 0.1  # far from the right weights
     new = sampler.log_weights(
         jnp.asarray(steps), V, U_m, noise.precision, lam, d["k"], u_c, d["H"] / d["beta"]
     )
-    np.testing.assert_allclose(sampler.normalize(new)[0], ref, rtol=2e-5, atol=0)
+    np.testing.assert_allclose(weights.normalize(new)[0], ref, rtol=2e-5, atol=0)
 
 
 def test_cost_differences_per_step_and_nonfinite_rows():
     steps = jnp.array([[1.0, 2.0, 0.5], [0.0, 4.0, 0.5], [1.0, jnp.nan, 0.0], [3.0, 0.0, 0.0]])
-    D = np.asarray(sampler.cost_differences(steps))
+    D = np.asarray(weights.cost_differences(steps))
     np.testing.assert_allclose(D[[0, 1, 3]], [0.5, 1.5, 0.0], rtol=0, atol=1e-7)
     assert np.isnan(D[2])
-    D1 = np.asarray(sampler.cost_differences(jnp.array([2.0, jnp.inf, 5.0, -jnp.inf])))
+    D1 = np.asarray(weights.cost_differences(jnp.array([2.0, jnp.inf, 5.0, -jnp.inf])))
     np.testing.assert_array_equal(D1, [0.0, np.inf, 3.0, -np.inf])
     # per_step_costs stacks the rollout's terms; its row sums are S.
     run, con, term = jnp.ones((3, 4)), 2 * jnp.ones((3, 4)), jnp.arange(3.0)
@@ -236,7 +236,7 @@ def test_cost_differences_per_step_and_nonfinite_rows():
     with pytest.raises(ValueError, match="per_step_costs"):
         sampler.per_step_costs(run, con[:2], term)
     with pytest.raises(ValueError, match=r"S: expected costs \[K\]"):
-        sampler.cost_differences(jnp.ones((2, 3, 4)))
+        weights.cost_differences(jnp.ones((2, 3, 4)))
 
 
 def test_normalized_temperature_is_invariant_to_the_cost_scale_x64(draws):
@@ -259,7 +259,7 @@ def test_normalized_temperature_is_invariant_to_the_cost_scale_x64(draws):
 
 def test_normalized_temperature_equal_costs_and_nonfinite():
     S = jnp.array([0.0, 1.0, jnp.inf, 2.0])
-    term, scale = sampler.cost_term(sampler.cost_differences(S), 0.25, "normalized")
+    term, scale = sampler.cost_term(weights.cost_differences(S), 0.25, "normalized")
     np.testing.assert_allclose(np.asarray(term)[[0, 1, 3]], [0.0, -2.0, -4.0], rtol=1e-7)
     assert not np.isfinite(np.asarray(term)[2]) and float(scale) == pytest.approx(0.5)
     term, scale = sampler.cost_term(jnp.zeros(3), 0.25, "normalized")  # all equal: no cost term
@@ -422,7 +422,7 @@ def test_decide_in_closed_form_and_vmapped():
     cost = jnp.array([0.0, -2.0, -1.0, -jnp.inf])
     prior = jnp.array([0.0, 3.0, 1.0, 0.0])
     h = jnp.array([0.0, -1.0, 0.0, 0.0])
-    w, _ = sampler.normalize(cost + prior)
+    w, _ = weights.normalize(cost + prior)
     kinds = jnp.array([sampler.KIND_PREVIOUS, sampler.KIND_Q, sampler.KIND_C, sampler.KIND_Q])
     d = sampler.decide(w, -cost, cost, prior, h, kinds)
     # log w = (0, 1, 0, -inf): sample 1 (from q) wins over the cheapest, sample 0.

@@ -23,7 +23,7 @@ SCRIPT = textwrap.dedent(
     """
     import json, sys
     import jax
-    from benchmarks import cli
+    from into_jax_benchmarks import cli
 
     assert len(jax.devices()) == 4, jax.devices()
     common = ["run", "--tasks", "cartpole", "--methods", "mppi", "--seeds", "6",
@@ -87,7 +87,7 @@ def test_shard_default_uses_every_device_and_records_it(sharded_runs):
 
 
 def test_shard_bad_device_count_exits_2(tmp_path, capsys):
-    from benchmarks import cli
+    from into_jax_benchmarks import cli
 
     with pytest.raises(SystemExit) as err:
         cli.main(

@@ -12,8 +12,9 @@ from fast_compile import fast_jit
 from linear_models import point_mass_goal_task
 
 import into_jax
-from into_jax import sampler
+from into_jax import sampler, weights
 from into_jax.controller import PlanState
+from into_jax.into import into
 from into_jax.rollout import rollout
 
 T = 6
@@ -58,7 +59,7 @@ TRACES = {"n": 0}
 def traced_step(task):
     def step(hp, x, U, key):
         TRACES["n"] += 1  # runs once per trace, not per call
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **hp)
+        controller = into(task, num_samples=BASE["num_samples"], **hp)
         return controller.step(PlanState(U), x, key)
 
     return fast_jit(step)
@@ -76,7 +77,7 @@ def test_traced_hyperparameters_equal_constant_ones(task, swept):
     _, out = swept
     key = jax.random.PRNGKey(3)
     for i in range(3):
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **_row(i))
+        controller = into(task, num_samples=BASE["num_samples"], **_row(i))
         u, state, info = fast_jit(controller.step)(PlanState(U0), X, key)
         u_t, state_t, info_t = out[i]
         np.testing.assert_allclose(u_t, u, rtol=1e-5, atol=1e-6)
@@ -97,7 +98,7 @@ def test_a_sweep_in_one_program_equals_separate_runs(task, swept):
     key = jax.random.PRNGKey(3)
 
     def step(hp):
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **hp)
+        controller = into(task, num_samples=BASE["num_samples"], **hp)
         return controller.step(PlanState(U0), X, key)
 
     u, state, info = fast_jit(jax.vmap(step))(SWEEP)
@@ -109,16 +110,16 @@ def test_a_sweep_in_one_program_equals_separate_runs(task, swept):
 
 def test_concrete_hyperparameters_are_still_checked(task):
     with pytest.raises(ValueError, match="lambda_"):
-        into_jax.into(task, num_samples=4, lambda_=-1.0, beta=1.0)
+        into(task, num_samples=4, lambda_=-1.0, beta=1.0)
     with pytest.raises(ValueError, match="k: must be in"):
-        into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, k=1.5)
+        into(task, num_samples=4, lambda_=1.0, beta=1.0, k=1.5)
     with pytest.raises(ValueError, match="num_samples: with candidates=True"):
-        into_jax.into(task, num_samples=2, lambda_=1.0, beta=1.0, candidates=True)
+        into(task, num_samples=2, lambda_=1.0, beta=1.0, candidates=True)
     with pytest.raises(TypeError, match="candidates"):
-        into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, candidates="yes")
+        into(task, num_samples=4, lambda_=1.0, beta=1.0, candidates="yes")
     with pytest.raises(ValueError, match="traced noise_sigma must be a scalar"):
         jax.jit(
-            lambda s: into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s).step(
+            lambda s: into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s).step(
                 PlanState(U0), X, jax.random.PRNGKey(0)
             )[0]
         )(jnp.ones(2))
@@ -127,7 +128,7 @@ def test_concrete_hyperparameters_are_still_checked(task):
 def test_candidates_bound_the_plan_cost_under_bad_noise(task):
     """With huge noise and a cold temperature the plan is never worse on S than the
     cheaper of the previous plan and u_iLQG (the candidates), for every seed."""
-    controller = into_jax.into(
+    controller = into(
         task, num_samples=4, lambda_=1e-4, beta=1.0, k=1.0, noise_sigma=25.0, candidates=True
     )
 
@@ -150,7 +151,7 @@ def test_diagnostics_in_closed_form():
     S = jnp.array([1.0, 3.0, 2.0])
     prior = jnp.array([0.0, 10.0, -1.0])
     lam = jnp.asarray(0.5)
-    w, _ = sampler.normalize(-S / lam + prior)
+    w, _ = weights.normalize(-S / lam + prior)
     d = sampler.diagnose(S, prior, lam, w)
     # log w = (-2, 4, -5): the prior makes sample 1 win though sample 0 is cheapest.
     assert not bool(d.greedy)
@@ -158,16 +159,16 @@ def test_diagnostics_in_closed_form():
     np.testing.assert_allclose(d.prior_range, 11.0, rtol=1e-6)
     np.testing.assert_allclose(d.max_weight, 1 / (1 + np.exp(-6) + np.exp(-9)), rtol=1e-6)
     # A cold temperature makes the cheapest win: greedy.
-    w2, _ = sampler.normalize(-S / 1e-3 + prior)
+    w2, _ = weights.normalize(-S / 1e-3 + prior)
     assert bool(sampler.diagnose(S, prior, jnp.asarray(1e-3), w2).greedy)
     # Non-finite samples are left out of the spreads.
     S3 = jnp.array([1.0, jnp.inf, 2.0])
-    w3, _ = sampler.normalize(-S3 / lam + prior)
+    w3, _ = weights.normalize(-S3 / lam + prior)
     np.testing.assert_allclose(sampler.diagnose(S3, prior, lam, w3).cost_range, 2.0, rtol=1e-6)
 
 
 def test_episode_records_the_diagnostics(task):
-    controller = into_jax.into(task, **BASE)
+    controller = into(task, **BASE)
     r = fast_jit(lambda key: into_jax.run_episode(task, controller, X, key, num_steps=4))(
         jax.random.PRNGKey(0)
     )
@@ -195,7 +196,7 @@ def test_merged_rollouts_give_the_same_step(task, candidates):
     def both(flag):
         out = []
         for merge in (True, False):
-            c = into_jax.sampler_controller(
+            c = into_jax.sampling.sampler_controller(
                 task,
                 num_samples=BASE["num_samples"],
                 lambda_=BASE["lambda_"],

@@ -6,7 +6,7 @@ import pytest
 from fast_compile import fast_jit
 
 import into_jax
-import tasks
+from into_jax import tasks
 
 GOOD = """
 <mujoco model="slider">

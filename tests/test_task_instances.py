@@ -5,14 +5,17 @@ cost functions on fixed states; building a task traces its functions once with
 ``jax.eval_shape`` (no XLA compile of a rollout).
 """
 
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 
-import tasks
-from tasks import finger_spinner, obstacle_avoidance, push_object
+from into_jax import tasks
+from into_jax.tasks import finger_spinner, obstacle_avoidance, push_object, settings
 
 
 def _geoms(m, names):
@@ -259,7 +262,7 @@ def test_straight_arm_meets_each_obstacle_where_the_closed_form_frame_points_at_
     # phi1 = pi/2 + ref - q1 (ref = -90 rad), so it is centred on an obstacle at angle
     # theta where q1 = pi/2 - 90 - theta (mod 2 pi); six crossings lie between start
     # and goal, the last one ending before the goal.
-    from benchmarks.probes.obstacle_course import touching_intervals
+    from into_jax_benchmarks.probes.obstacle_course import touching_intervals
 
     m = obstacle_avoidance.make().mj_model
     step = 0.005
@@ -274,3 +277,43 @@ def test_straight_arm_meets_each_obstacle_where_the_closed_form_frame_points_at_
             centre = 0.5 * (lo + hi)
             n = round((centre - base) / (2 * np.pi))
             assert abs(centre - (base + 2 * np.pi * n)) < 2 * step, (name, lo, hi)
+
+
+# -- the settings a bundled task registers ---------------------------------------------------
+# A fresh interpreter: importing registers nothing; building a task registers its own
+# rows, once; a row registered before is kept.
+REGISTRATION = """
+from into_jax import methods
+import into_jax.tasks, into_jax.tasks.settings as settings
+import into_jax.tasks.cartpole, into_jax.tasks.finger_spinner
+import into_jax.tasks.obstacle_avoidance, into_jax.tasks.push_object
+assert methods.SETTINGS == {}, methods.SETTINGS
+methods.register_settings("cartpole", "ps", {"num_samples": 5})
+task = into_jax.tasks.get("cartpole")
+rows = {k: v for k, v in methods.SETTINGS.items()}
+assert {t for t, _ in rows} == {"cartpole"}, rows
+assert rows.pop(("cartpole", "ps")) == {"num_samples": 5}
+assert rows == {("cartpole", m): settings.paper_settings("cartpole", m)
+                for m in settings.PAPER_SETTINGS["cartpole"] if m != "ps"}
+into_jax.tasks.get("cartpole")
+assert methods.SETTINGS == {**rows, ("cartpole", "ps"): {"num_samples": 5}}
+settings.register()
+assert {t for t, _ in methods.SETTINGS} == set(settings.PAPER_SETTINGS)
+print("ok")
+"""
+
+
+def test_importing_registers_nothing_and_building_a_task_registers_its_rows():
+    out = subprocess.run([sys.executable, "-c", REGISTRATION], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines()[-1] == "ok"
+    with pytest.raises(ValueError, match="task_name: no settings for 'nosuch'"):
+        settings.register("nosuch")
+
+
+# One program per (task, method) costs 0.5-2.5 min of trace + compile on a 2-core CPU,
+# so the whole 4 x 4 matrix (about 20 min cold) is not run here: every method runs
+# cartpole in closed loop (tests/test_closed_loop.py), and on each contact task run
+# InTO (iLQG + the KL sampler: the union of what the other three methods call) and
+# MPPI (the sampler without iLQG). `into-bench run --tasks all --methods all` covers
+# the rest.

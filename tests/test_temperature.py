@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from into_jax import temperature
-from into_jax.sampler import effective_sample_size, normalize
+from into_jax.weights import effective_sample_size, normalize
 
 solve = jax.jit(temperature.solve_temperature, static_argnames=("target", "iterations"))
 
@@ -104,7 +104,7 @@ def test_bad_target_raises(bad):
 
 # The agreement rule for k and beta (into_jax/adaptive.py), pure JAX too.
 def test_agreement_rule_trusts_ilqg_when_it_beats_the_samples():
-    from into_jax.adaptive import agreement_mixing
+    from into_jax.mixing import agreement_mixing
 
     S = jnp.array([10.0, 12.0, 14.0, 20.0, 30.0])  # best 10, median 14: spread 4
     m = agreement_mixing(S, jnp.asarray(9.0))
@@ -122,7 +122,7 @@ def test_agreement_rule_trusts_ilqg_when_it_beats_the_samples():
 
 
 def test_agreement_rule_degenerate_costs_stay_finite():
-    from into_jax.adaptive import agreement_mixing
+    from into_jax.mixing import agreement_mixing
 
     f = jax.jit(agreement_mixing)
     for S, S_c in (

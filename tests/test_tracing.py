@@ -54,7 +54,7 @@ def test_control_step_equals_repeated_mjx_steps(n_substeps):
 
 def test_run_episodes_equals_run_episode_seed_by_seed():
     task = point_mass_goal_task(6, GOAL)
-    controller = into_jax.sampler_controller(
+    controller = into_jax.sampling.sampler_controller(
         task, num_samples=6, lambda_=0.1, beta=0.5, k=0.5, noise_sigma=0.3
     )
     x0s, keys = into_jax.seed_inputs(task, jnp.arange(3))

@@ -1,11 +1,12 @@
 """Before/after timing of ``into_jax/lqr.py`` revisions in one process.
 
-    python -m benchmarks.probes.ab_lqr --revs 4f84b4e,438b267,worktree --repeats 20 --rounds 5
+    python -m into_jax_benchmarks.probes.ab_lqr --revs 4f84b4e,438b267,worktree \\
+        --repeats 20 --rounds 5
 
 Each revision's ``into_jax/lqr.py`` (``git show REV:into_jax/lqr.py``; ``worktree``:
 the file on disk) is loaded as its own module; the rest of the package (including
 ``small_linalg``) is the working tree's. For each revision this times, on the task's
-own inputs of :func:`benchmarks.perf.ilqg_pieces`, the backward pass alone and, with
+own inputs of :func:`into_jax_benchmarks.perf.ilqg_pieces`, the backward pass alone and, with
 ``--solve``, one ``ilqg.solve`` iteration (``ilqg``'s ``lqr`` swapped for that module
 while tracing). All programs compile first; the timing then interleaves the
 revisions for ``--rounds`` rounds of ``--repeats`` calls each, so that load drift on
@@ -107,7 +108,7 @@ def programs(task, lqr_module, solve: bool):
 
 
 def main(argv=None):
-    import tasks
+    from into_jax import tasks
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--revs", default="4f84b4e,worktree")

@@ -12,12 +12,12 @@ prediction (``reuse_nominal``, :func:`into_jax.ilqg.nominal_trajectory`); that n
 ``--warm-steps`` of at least 1, so that the timed state carries a prediction. Every
 program is compiled with :func:`into_jax.compiler_options` (``{}`` on a GPU).
 
-    python -m benchmarks.probes.ab_merge --task cartpole --repeats 20 --rounds 5 \\
+    python -m into_jax_benchmarks.probes.ab_merge --task cartpole --repeats 20 --rounds 5 \\
         --out benchmarks/results/probes/ab_merge_cpu_cartpole.json
-    python -m benchmarks.probes.ab_merge --task cartpole --candidates on --merged on \\
+    python -m into_jax_benchmarks.probes.ab_merge --task cartpole --candidates on --merged on \\
         --line-search both --warm-steps 200 \\
         --out benchmarks/results/probes/ab_linesearch_cpu_cartpole_warm.json
-    python -m benchmarks.probes.ab_merge --task cartpole --candidates on --merged on \\
+    python -m into_jax_benchmarks.probes.ab_merge --task cartpole --candidates on --merged on \\
         --reuse both --warm-steps 50 --out benchmarks/results/probes/ab_reuse_cpu_cartpole.json
 """
 
@@ -37,7 +37,9 @@ def _step(controller, state, x, key):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.ab_merge", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m into_jax_benchmarks.probes.ab_merge", description=__doc__
+    )
     p.add_argument("--task", default="cartpole")
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--rounds", type=int, default=5)
@@ -72,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     import jax.numpy as jnp
 
     import into_jax
-    import tasks
+    from into_jax import tasks
     from into_jax.ilqg import make_params
     from into_jax.rollout import rollout_batch
 
@@ -95,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     controllers = {}
     opts = into_jax.compiler_options()  # the library's XLA options ({} on a GPU)
     for cand, merge, ls, reuse in settings:
-        ctrl = into_jax.sampler_controller(
+        ctrl = into_jax.sampling.sampler_controller(
             task,
             num_samples=K,
             lambda_=hp["lambda_"],

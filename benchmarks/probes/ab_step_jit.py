@@ -6,7 +6,7 @@ Each setting runs in a process of its own with the persistent compilation cache 
 so every compile is cold; the order alternates over ``--rounds``. The control the two
 programs return at ``x0`` is printed too: it must be the same.
 
-    python -m benchmarks.probes.ab_step_jit --task cartpole --method into --rounds 2 \\
+    python -m into_jax_benchmarks.probes.ab_step_jit --task cartpole --method into --rounds 2 \\
         --out benchmarks/results/probes/ab_step_jit_cpu_cartpole.json
 """
 
@@ -27,7 +27,7 @@ def _one(task_name: str, method: str, step_jit: bool) -> dict:
     import numpy as np
 
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get(task_name)
     if not step_jit:
@@ -45,7 +45,9 @@ def _one(task_name: str, method: str, step_jit: bool) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.ab_step_jit", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m into_jax_benchmarks.probes.ab_step_jit", description=__doc__
+    )
     p.add_argument("--task", default="cartpole")
     p.add_argument("--method", default="into")
     p.add_argument("--rounds", type=int, default=2)
@@ -61,7 +63,13 @@ def main(argv: list[str] | None = None) -> int:
     runs: dict[str, list[dict]] = {"on": [], "off": []}
     for r in range(args.rounds):
         for setting in ("on", "off") if r % 2 == 0 else ("off", "on"):
-            cmd = [sys.executable, "-m", "benchmarks.probes.ab_step_jit", "--task", args.task]
+            cmd = [
+                sys.executable,
+                "-m",
+                "into_jax_benchmarks.probes.ab_step_jit",
+                "--task",
+                args.task,
+            ]
             cmd += ["--method", args.method, "--inner", setting]
             out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
             row = json.loads(out.stdout.strip().splitlines()[-1])

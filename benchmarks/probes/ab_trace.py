@@ -1,14 +1,16 @@
 """Cold tracing and compile time of one program at several git revisions.
 
-    python -m benchmarks.probes.ab_trace --revs HEAD,worktree --programs step,episode \\
+    python -m into_jax_benchmarks.probes.ab_trace --revs HEAD,worktree --programs step,episode \\
         --task cartpole --method into --rounds 2 \\
         --out ab_trace_cpu_cartpole.json
 
 Each revision's package is a ``git archive`` of it in a temporary folder (``worktree``:
 this checkout as it is on disk; a folder: its ``into_jax`` and ``tasks``, for machines
-without ``.git``, made by ``bash benchmarks/probes/gpu_run.sh prepare``). Every measurement
-runs in a process of its own with the persistent compilation cache off, so every
-compile is cold; the order of the revisions alternates over ``--rounds``. Programs:
+without ``.git``, made by ``bash benchmarks/probes/gpu_run.sh prepare``). Revisions
+that link ``into_jax/tasks`` import the tasks as ``into_jax.tasks``, older ones as
+``tasks``. Every measurement runs in a process of its own with the persistent
+compilation cache off, so every compile is cold; the order of the revisions alternates
+over ``--rounds``. Programs:
 
 * ``step``: :func:`into_jax.make_mpc_step` at ``x0`` (the controller's step and the
   plant step);
@@ -50,7 +52,11 @@ def _inner(args: argparse.Namespace) -> dict:
     import numpy as np
 
     import into_jax
-    import tasks
+
+    if args.nested:
+        from into_jax import tasks
+    else:  # a revision whose tasks/ was the top-level package tasks
+        import tasks
 
     task = tasks.get(args.task)
     ctrl = into_jax.make_controller(args.method, task)
@@ -89,19 +95,22 @@ def _inner(args: argparse.Namespace) -> dict:
     )
 
 
-def _package(rev: str, tmp: Path) -> Path:
-    """A folder whose ``into_jax`` and ``tasks`` are those of ``rev``."""
+def _package(rev: str, tmp: Path) -> tuple[Path, bool]:
+    """A folder whose ``into_jax`` and ``tasks`` are those of ``rev``, and whether its
+    tasks are ``into_jax.tasks`` there (the link ``into_jax/tasks``; before it, the
+    top-level package ``tasks``)."""
     if rev == "worktree":
-        return ROOT
-    if Path(rev).is_dir():  # a saved copy (machines whose tree has no .git)
-        return Path(rev).resolve()
-    dest = tmp / "".join(c if c.isalnum() else "_" for c in rev)
-    dest.mkdir()
-    archive = subprocess.run(
-        ["git", "archive", rev, "into_jax", "tasks"], cwd=ROOT, check=True, capture_output=True
-    ).stdout
-    subprocess.run(["tar", "x", "-C", str(dest)], input=archive, check=True)
-    return dest
+        dest = ROOT
+    elif Path(rev).is_dir():  # a saved copy (machines whose tree has no .git)
+        dest = Path(rev).resolve()
+    else:
+        dest = tmp / "".join(c if c.isalnum() else "_" for c in rev)
+        dest.mkdir()
+        archive = subprocess.run(
+            ["git", "archive", rev, "into_jax", "tasks"], cwd=ROOT, check=True, capture_output=True
+        ).stdout
+        subprocess.run(["tar", "x", "-C", str(dest)], input=archive, check=True)
+    return dest, (dest / "into_jax" / "tasks" / "__init__.py").is_file()
 
 
 def _path_first(path: Path) -> str:
@@ -111,7 +120,9 @@ def _path_first(path: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.ab_trace", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m into_jax_benchmarks.probes.ab_trace", description=__doc__
+    )
     p.add_argument("--revs", default="HEAD,worktree", help="comma-separated git revisions")
     p.add_argument("--programs", default="step", help=f"comma-separated, of {PROGRAMS}")
     p.add_argument("--task", default="cartpole")
@@ -123,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--program", help=argparse.SUPPRESS)
     p.add_argument("--no-options", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--nested", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.inner:
         print(json.dumps(_inner(args)))
@@ -142,7 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     env = {**os.environ, "JAX_ENABLE_COMPILATION_CACHE": "false"}
     runs: dict[str, dict[str, list[dict]]] = {q: {r: [] for r in revs} for q in programs}
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {r: _package(r.removesuffix(NO_OPTIONS), Path(tmp)) for r in revs}
+        paths = {}
+        for r in revs:
+            if r.removesuffix(NO_OPTIONS) not in paths:
+                paths[r.removesuffix(NO_OPTIONS)] = _package(r.removesuffix(NO_OPTIONS), Path(tmp))
         for r_i in range(args.rounds):
             for q in programs:
                 for rev in revs if r_i % 2 == 0 else revs[::-1]:
@@ -150,9 +165,11 @@ def main(argv: list[str] | None = None) -> int:
                     cmd += ["--program", q, "--task", args.task, "--method", args.method]
                     cmd += ["--seeds", str(args.seeds), "--episode-steps", str(args.episode_steps)]
                     cmd += ["--no-options"] if rev.endswith(NO_OPTIONS) else []
+                    path, nested = paths[rev.removesuffix(NO_OPTIONS)]
+                    cmd += ["--nested"] if nested else []
                     proc = subprocess.run(
                         cmd,
-                        env={**env, "PYTHONPATH": _path_first(paths[rev])},
+                        env={**env, "PYTHONPATH": _path_first(path)},
                         capture_output=True,
                         text=True,
                         check=False,

@@ -1,11 +1,11 @@
 """Where an InTO program's compile goes, and what the alternatives cost (docs/PERF.md).
 
-    python -m benchmarks.probes.compile_probe pieces --task cartpole
-    python -m benchmarks.probes.compile_probe options --task cartpole
-    python -m benchmarks.probes.compile_probe rk4-unroll --task cartpole
-    python -m benchmarks.probes.compile_probe substep-scan --task cartpole
-    python -m benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages rolled
-    python -m benchmarks.probes.compile_probe widths --task cartpole
+    python -m into_jax_benchmarks.probes.compile_probe pieces --task cartpole
+    python -m into_jax_benchmarks.probes.compile_probe options --task cartpole
+    python -m into_jax_benchmarks.probes.compile_probe rk4-unroll --task cartpole
+    python -m into_jax_benchmarks.probes.compile_probe substep-scan --task cartpole
+    python -m into_jax_benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages rolled
+    python -m into_jax_benchmarks.probes.compile_probe widths --task cartpole
 
 * ``pieces``: tracing and XLA compile of pieces alone: one physics step, a K = 1 and a
   13-wide rollout, ``jacfwd`` of one step, ``linearize`` over the horizon.
@@ -50,7 +50,7 @@ def _controller_step(task_name: str, **task_overrides):
     import jax
 
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get(task_name, **task_overrides)
     ctrl = into_jax.make_controller("into", task)
@@ -102,7 +102,7 @@ def widths(task_name: str) -> dict:
     import jax
 
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get(task_name)
     opts = into_jax.compiler_options()
@@ -124,8 +124,7 @@ def pieces(task_name: str) -> list[dict]:
     import jax
     import jax.numpy as jnp
 
-    import tasks
-    from into_jax import derivatives, rollout
+    from into_jax import derivatives, rollout, tasks
 
     task = tasks.get(task_name)
     T, nx, nu = task.horizon, task.nx, task.nu
@@ -208,7 +207,7 @@ def mpc_step(task_name: str, rk4_stages: str) -> dict:
     import jax
 
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get(task_name, rk4_stages=rk4_stages)
     ctrl = into_jax.make_controller("into", task)
@@ -233,8 +232,7 @@ def substep_scan(task_name: str) -> dict:
     from mujoco import mjx
 
     import into_jax
-    import tasks
-    from into_jax import dynamics
+    from into_jax import dynamics, tasks
 
     def scan_step(model, template, layout, n_substeps, x, u, physics=mjx.step):
         data = dynamics.state_to_data(template, layout, x).replace(
@@ -273,7 +271,7 @@ def substep_scan(task_name: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m benchmarks.probes.compile_probe", description=__doc__
+        prog="python -m into_jax_benchmarks.probes.compile_probe", description=__doc__
     )
     p.add_argument(
         "mode", choices=("pieces", "options", "rk4-unroll", "substep-scan", "mpc-step", "widths")

@@ -1,6 +1,6 @@
 """Do iLQG and InTO make contact on the contact tasks? Short closed-loop episodes.
 
-    python -m benchmarks.probes.contact_report --steps 60 --seeds 1 --out report.json
+    python -m into_jax_benchmarks.probes.contact_report --steps 60 --seeds 1 --out report.json
 
 For each contact task and method: run the seed-batched episode (the same program as
 ``into-bench run``, so a warm compilation cache is reused), then replay the executed
@@ -63,7 +63,7 @@ def _episodes(task, controller, num_steps):
 
 def main(argv=None):
     import into_jax
-    import tasks
+    from into_jax import tasks
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default=",".join(GEOMS))

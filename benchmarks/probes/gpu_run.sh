@@ -50,21 +50,21 @@ nvidia-smi -L
 python3 -c "import jax, jaxlib, mujoco; print(jax.__version__, jaxlib.__version__, mujoco.__version__, jax.devices())"
 case "$1" in
 perf)
-  timeout 230 python3 -m benchmarks.perf --tasks cartpole --K 1,64,4096 \
+  timeout 230 python3 -m into_jax_benchmarks.perf --tasks cartpole --K 1,64,4096 \
     --methods into,mppi,naive,ilqg --seeds 1,20 --episode-steps 100 --pieces --repeats 20 \
     --out "$OUT/perf_gpu_cartpole.json" --json "$OUT/perf_gpu_summary.json" > "$OUT/perf.log" 2>&1
   echo "perf rc=$?"; grep -v -i warn "$OUT/perf.log" | tail -40
-  timeout 140 python3 -m benchmarks.probes.ab_merge --task cartpole --repeats 20 --rounds 5 \
+  timeout 140 python3 -m into_jax_benchmarks.probes.ab_merge --task cartpole --repeats 20 --rounds 5 \
     --out "$OUT/ab_merge_gpu_cartpole.json" > "$OUT/ab_merge.log" 2>&1
   echo "ab_merge rc=$?"; tail -12 "$OUT/ab_merge.log"
-  timeout 150 python3 -m benchmarks.probes.ab_lqr --revs .ab/lqr_4f84b4e.py,.ab/lqr_438b267.py,worktree \
+  timeout 150 python3 -m into_jax_benchmarks.probes.ab_lqr --revs .ab/lqr_4f84b4e.py,.ab/lqr_438b267.py,worktree \
     --solve --repeats 20 --rounds 3 --out "$OUT/ab_lqr_gpu.json" > "$OUT/ab_lqr.log" 2>&1
   echo "ab_lqr rc=$?"; tail -12 "$OUT/ab_lqr.log"
   ;;
 push)
   mkdir -p /tmp/tab
   [ -f .ab/table_gpu_push.tgz ] && tar xzf .ab/table_gpu_push.tgz -C /tmp/tab
-  timeout "${2:-540}" python3 -m benchmarks.cli run --tasks push_object \
+  timeout "${2:-540}" python3 -m into_jax_benchmarks.cli run --tasks push_object \
     --methods "${3:-into,mppi,into[paper],naive,ilqg}" --seeds 5 --step-timing-calls 0 \
     --no-progress --out /tmp/tab/table_gpu_push --label gpu-5seeds-full-push --resume \
     > "$OUT/push.log" 2>&1
@@ -74,7 +74,7 @@ push)
 reuse)
   # iLQG's nominal from the previous step's prediction, against a rollout of its own,
   # at a closed-loop state (docs/PERF.md, "One H200").
-  timeout "${3:-240}" python3 -m benchmarks.probes.ab_merge --task "${2:-cartpole}" --candidates on \
+  timeout "${3:-240}" python3 -m into_jax_benchmarks.probes.ab_merge --task "${2:-cartpole}" --candidates on \
     --merged on --reuse both --line-search "${4:-parallel}" --warm-steps 50 --repeats 20 --rounds 5 \
     --out "$OUT/ab_reuse_gpu_${2:-cartpole}.json" > "$OUT/reuse_${2:-cartpole}.log" 2>&1
   echo "reuse rc=$?"; grep -v -i warn "$OUT/reuse_${2:-cartpole}.log" | tail -12
@@ -93,7 +93,7 @@ flags)
     plus) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" ;;
     min1) f="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL --xla_gpu_graph_min_graph_size=1" ;;
     esac
-    XLA_FLAGS="$f" timeout "${2:-100}" python3 -m benchmarks.probes.ab_merge --task cartpole \
+    XLA_FLAGS="$f" timeout "${2:-100}" python3 -m into_jax_benchmarks.probes.ab_merge --task cartpole \
       --candidates on --merged on --reuse on --warm-steps 20 --repeats 20 --rounds 3 \
       --out "$OUT/ab_flags_$v.json" > "$OUT/flags_$v.log" 2>&1
     echo "flags $v ($f) rc=$?"; grep -v -i warn "$OUT/flags_$v.log" | tail -3
@@ -102,7 +102,7 @@ flags)
 trace)
   # Cold tracing and compile of the InTO MPC step and the 2-seed episode program,
   # before (.ab/rev_1886822) and after the batched loop carries (docs/PERF.md).
-  timeout "${2:-200}" python3 -m benchmarks.probes.ab_trace --revs .ab/rev_1886822,worktree \
+  timeout "${2:-200}" python3 -m into_jax_benchmarks.probes.ab_trace --revs .ab/rev_1886822,worktree \
     --programs "${3:-step}" --task cartpole --method into --rounds 1 \
     --out "$OUT/ab_trace_gpu.json" > "$OUT/trace.log" 2>&1
   echo "trace rc=$?"; grep -v -i warn "$OUT/trace.log" | tail -8
@@ -110,12 +110,12 @@ trace)
 rk4)
   # The InTO controller step with the RK4 stages unrolled (mjx.step) and rolled
   # (dynamics.rolled_rk4_step, "auto"): compile and run time (docs/PERF.md, "One H200").
-  timeout "${2:-240}" python3 -m benchmarks.probes.compile_probe rk4-unroll --task cartpole \
+  timeout "${2:-240}" python3 -m into_jax_benchmarks.probes.compile_probe rk4-unroll --task cartpole \
     --out "$OUT/compile_probe_gpu_rk4.json" > "$OUT/rk4.log" 2>&1
   echo "rk4 rc=$?"; grep -v -i warn "$OUT/rk4.log" | tail -8
   # The MPC step (controller + plant), one cold process per compile, alternating.
   for s in unrolled rolled unrolled rolled; do
-    timeout 120 python3 -m benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages $s \
+    timeout 120 python3 -m into_jax_benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages $s \
       2>&1 | grep -v -i warn | tail -1
   done
   ;;
@@ -125,7 +125,7 @@ cli)
   mkdir -p /tmp/tab
   [ -f ".ab/$name.tgz" ] && tar xzf ".ab/$name.tgz" -C /tmp/tab
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  timeout "$secs" python3 -m benchmarks.cli run "$@" --out "/tmp/tab/$name" --resume \
+  timeout "$secs" python3 -m into_jax_benchmarks.cli run "$@" --out "/tmp/tab/$name" --resume \
     --no-progress > "$OUT/$name.log" 2>&1
   echo "cli $name rc=$?"; grep -v -i -E 'warn|^\s*$' "$OUT/$name.log" | tail -40
   tar czf "$OUT/$name.tgz" -C /tmp/tab "$name"
@@ -133,7 +133,7 @@ cli)
 boxqp)
   # The box QP's early-exit while loop against 2 and 8 unrolled iterations, in the
   # backward pass (ab_lqr; the .ab/ copies come from `prepare`).
-  timeout "${2:-90}" python3 -m benchmarks.probes.ab_lqr \
+  timeout "${2:-90}" python3 -m into_jax_benchmarks.probes.ab_lqr \
     --revs .ab/lqr_while.py,.ab/lqr_unroll2.py,.ab/lqr_unroll8.py --repeats 20 --rounds 5 \
     --out "$OUT/ab_boxqp_gpu.json" > "$OUT/boxqp.log" 2>&1
   echo "boxqp rc=$?"; grep -v -i warn "$OUT/boxqp.log" | tail -8

@@ -1,6 +1,6 @@
 """Where the straight arm of ``obstacle_avoidance`` meets its obstacles (C MuJoCo).
 
-    python -m benchmarks.probes.obstacle_course [--step 0.01]
+    python -m into_jax_benchmarks.probes.obstacle_course [--step 0.01]
 
 Sweeps the first joint from the start (0) to the goal (9.72 rad) with the other two
 joints straight (q2 = q3 = 0) and prints, per obstacle, the intervals of q1 in which an
@@ -20,7 +20,7 @@ import numpy as np
 
 def touching_intervals(step: float = 0.01) -> dict[str, list[tuple[float, float]]]:
     """Per obstacle geom name: the q1 intervals (rad) of contact with q2 = q3 = 0."""
-    from tasks import obstacle_avoidance as oa
+    from into_jax.tasks import obstacle_avoidance as oa
 
     m = oa.make().mj_model
     d = mujoco.MjData(m)
@@ -46,13 +46,13 @@ def touching_intervals(step: float = 0.01) -> dict[str, list[tuple[float, float]
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m benchmarks.probes.obstacle_course", description=__doc__
+        prog="python -m into_jax_benchmarks.probes.obstacle_course", description=__doc__
     )
     p.add_argument("--step", type=float, default=0.01, help="q1 grid step (rad)")
     a = p.parse_args(argv)
     if not a.step > 0:
         p.error("--step must be > 0")
-    from tasks import obstacle_avoidance as oa
+    from into_jax.tasks import obstacle_avoidance as oa
 
     intervals = touching_intervals(a.step)
     rows = sorted((lo, hi, ob) for ob, ivs in intervals.items() for lo, hi in ivs)

@@ -6,7 +6,7 @@ from the previous step's prediction and once with a rollout of its own, and prin
 many steps reused the prediction and the largest difference of the visited states and
 applied controls (0 means bit for bit).
 
-    python -m benchmarks.probes.reuse_check --task cartpole --method into --steps 60
+    python -m into_jax_benchmarks.probes.reuse_check --task cartpole --method into --steps 60
 """
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ SAMPLER_METHODS = {"into": dict(use_ilqg=True), "naive": dict(k=0.0, sample_arou
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.probes.reuse_check", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m into_jax_benchmarks.probes.reuse_check", description=__doc__
+    )
     p.add_argument("--task", default="cartpole")
     p.add_argument("--method", default="into", choices=("into", "naive", "ilqg"))
     p.add_argument("--steps", type=int, default=60)
@@ -35,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
 
     import into_jax
-    import tasks
+    from into_jax import tasks
     from into_jax.mpc import nominal_reused
 
     into_jax.enable_compilation_cache()
@@ -44,9 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     out = {}
     for reuse in (False, True):
         if args.method == "ilqg":
-            controller = into_jax.ilqg_controller(task, reuse_nominal=reuse, **hp)
+            controller = into_jax.ilqg.ilqg(task, reuse_nominal=reuse, **hp)
         else:
-            controller = into_jax.sampler_controller(
+            controller = into_jax.sampling.sampler_controller(
                 task, **hp, **SAMPLER_METHODS[args.method], reuse_nominal=reuse
             )
 

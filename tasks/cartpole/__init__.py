@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import mujoco
 
 from into_jax.task import Task, load_mjcf
-from tasks import _costs
+from into_jax.tasks import _costs, settings
 
 XML = os.path.join(os.path.dirname(__file__), "cartpole.xml")
 
@@ -85,7 +85,9 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
     """The cartpole task; keyword overrides replace entries of :func:`default_config`.
 
     ``mj_model`` replaces the bundled model (e.g. with other solver options).
+    It registers this task's rows of :mod:`into_jax.tasks.settings` first.
     """
+    settings.register("cartpole")
     cost_config, config = _costs.split_config({**default_config(), **overrides})
     label, w = _costs.resolve(COSTS, 4, 1, **cost_config)
     running, terminal = make_costs(w["Q"], w["Q_T"], w["R"])

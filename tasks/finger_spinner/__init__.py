@@ -22,7 +22,7 @@ model fails iLQG's float32 backward pass at every ``mu``. iLQG's default
 ``derivatives="implicit"`` differentiates the constraint solve implicitly
 (:func:`into_jax.derivatives.implicit_forward`, ``docs/DESIGN.md``): the same MJX step,
 whose Jacobians match its central differences at the start and ``jacfwd`` in contact
-(``python -m benchmarks.linearization --task finger_spinner --x64 --contact 4``).
+(``python -m into_jax_benchmarks.linearization --task finger_spinner --x64 --contact 4``).
 The paper's C++ iLQG "uses derivative information at contacts" of MuJoCo 2.0 and
 does not say how it took them; ours are the exact derivatives of the MJX step
 (``derivatives="central"`` gives its finite differences instead, ``"jacfwd"`` MJX's
@@ -78,7 +78,7 @@ import jax.numpy as jnp
 import mujoco
 
 from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
-from tasks import _costs
+from into_jax.tasks import _costs, settings
 
 XML = os.path.join(os.path.dirname(__file__), "finger_spinner.xml")
 
@@ -141,7 +141,9 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
 
     ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
     keep the geom names.
+    It registers this task's rows of :mod:`into_jax.tasks.settings` first.
     """
+    settings.register("finger_spinner")
     cost_config, config = _costs.split_config({**default_config(), **overrides})
     label, w = _costs.resolve(COSTS, 6, 2, **cost_config)
     running, terminal, contact = make_costs(w["Q"], w["Q_T"], w["R"])

@@ -63,7 +63,7 @@ import mujoco
 import numpy as np
 
 from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
-from tasks import _costs
+from into_jax.tasks import _costs, settings
 
 XML = os.path.join(os.path.dirname(__file__), "obstacle_avoidance.xml")
 
@@ -148,7 +148,9 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
 
     ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
     keep the geom names.
+    It registers this task's rows of :mod:`into_jax.tasks.settings` first.
     """
+    settings.register("obstacle_avoidance")
     cost_config, config = _costs.split_config({**default_config(), **overrides})
     label, w = _costs.resolve(COSTS, 6, 3, **cost_config)
     running, terminal = make_costs(w["Q"], w["Q_T"], w["R"])

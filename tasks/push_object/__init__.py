@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import mujoco
 
 from into_jax.task import Task, load_mjcf, pair_distance_feature, quadratic_form
-from tasks import _costs
+from into_jax.tasks import _costs, settings
 
 XML = os.path.join(os.path.dirname(__file__), "push_object.xml")
 
@@ -139,7 +139,9 @@ def make(mj_model: mujoco.MjModel | None = None, **overrides: Any) -> Task:
 
     ``mj_model`` replaces the bundled model (e.g. with other solver options); it must
     keep the geom names.
+    It registers this task's rows of :mod:`into_jax.tasks.settings` first.
     """
+    settings.register("push_object")
     cost_config, config = _costs.split_config({**default_config(), **overrides})
     label, w = _costs.resolve(COSTS, 10, 3, **cost_config)
     offset = CONTACT_OFFSET[cost_config.get("costs", "paper")]
