@@ -1,5 +1,6 @@
 """Variants of a method in one compiled program (``into-bench ... --batch-variants``,
-the default of ``ablate``; issue 13, item 3) and the traced ``covariance`` of InTO.
+the default of ``ablate``; issue 13, item 3). (The traced ``covariance`` of InTO:
+``tests/test_sampling.py``.)
 
 The CLI runs use a tiny cartpole (horizon 5, 8 steps) and two InTO variants that
 differ in every hyperparameter ``ablate`` varies (``sample_around``, ``covariance``,
@@ -13,15 +14,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
-from fast_compile import fast_jit
-from linear_models import point_mass_goal_task
 
-from into_jax.controller import PlanState
-from into_jax.into import into
 from into_jax_benchmarks import cli, runner
 from into_jax_benchmarks.spec import pair_settings, part_stem
 
@@ -211,33 +206,3 @@ def test_ablation_variants_form_one_group():
     # Pairs that differ in nothing traceable run alone (nothing to vmap over).
     pairs = [p for p in pairs if p.label in ("into", "into[k=1]")]
     assert [len(g) for g in runner.group_pairs(pairs, settings)] == [1, 1]
-
-
-# -- the traced covariance ---------------------------------------------------------------
-T = 6
-GOAL = jnp.array([0.5, -0.3, 0.0, 0.0])
-X = jnp.array([0.1, 0.0, 0.2, -0.1])
-U0 = 0.2 * jnp.ones((T, 2))
-
-
-@pytest.mark.slow  # three compiles, about a minute: keeps CI's default tier under 15 min
-def test_traced_covariance_equals_the_static_one():
-    task = point_mass_goal_task(T, GOAL)
-    key = jax.random.PRNGKey(7)
-
-    def explain(covariance):
-        c = into(task, num_samples=8, lambda_=2.0, beta=0.5, k=0.7, covariance=covariance)
-        return c.explain(PlanState(U0), X, key)
-
-    static = fast_jit(lambda: [explain(c) for c in ("quu", "schur")])()
-    traced = fast_jit(jax.vmap(explain))(jnp.asarray([False, True]))
-    # The two forms differ here (else the test would not tell them apart).
-    assert not np.allclose(static[0].hessian_c, static[1].hessian_c, rtol=1e-3)
-    for i in range(2):
-        s, t = static[i], jax.tree.map(lambda a, i=i: a[i], traced)
-        np.testing.assert_allclose(t.hessian_c, s.hessian_c, rtol=1e-6, atol=1e-7)
-        assert bool(t.ilqg_valid) == bool(s.ilqg_valid)
-        np.testing.assert_allclose(t.weights, s.weights, rtol=1e-5, atol=1e-7)
-        np.testing.assert_allclose(t.plan, s.plan, rtol=1e-5, atol=1e-6)
-    with pytest.raises(ValueError, match="covariance"):
-        into(task, num_samples=8, lambda_=2.0, beta=0.5, covariance="bogus")

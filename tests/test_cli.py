@@ -1,24 +1,27 @@
-"""Tests of ``into-bench`` (into_jax_benchmarks.cli): run, resume, table, plot, video, bad args,
-and errors after validation (one line, nothing lost, nothing created by a refused run,
-special files left alone, one folder however spelt).
+"""``into-bench`` (``into_jax_benchmarks.cli``): run, resume, bad arguments (exit 2 with
+one line naming the argument), the folder lock, the watchdog, video, and errors after
+validation (one line, nothing lost, nothing created by a refused run).
 
 Everything calls ``into_jax_benchmarks.cli.main`` in-process so that traced and compiled
 programs are shared between tests (tracing MJX costs far more than compiling it).
 The run tests use two cheap pairs on a tiny cartpole: ``mppi`` and
 ``mppi[num_samples=4]``; ``tests/data/small_results`` (a real tiny run of all four
-methods, committed) serves the table and plot tests.
+methods, committed) serves the tests of ``table`` and ``plot`` input. The tables
+themselves: ``tests/test_report.py``; labels and ``--set``: ``tests/test_spec.py``; the
+results folder's files: ``tests/test_store.py``.
 """
 
 from __future__ import annotations
 
-import argparse
 import errno
 import json
 import os
 import shlex
 import stat
+import subprocess
+import sys
 import tempfile
-import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -26,8 +29,12 @@ import pytest
 
 from into_jax_benchmarks import cli, report, runner, spec, store, video
 
+ROOT = Path(__file__).resolve().parent.parent
+
 DATA = Path(__file__).parent / "data" / "small_results"
+
 TINY = ["--set", "task.horizon=5", "--set", "task.episode_steps=8"]
+
 RUN = [
     "--tasks",
     "cartpole",
@@ -40,6 +47,9 @@ RUN = [
     "3",
     "--no-progress",
 ]
+
+RUN_MPPI = ["run", "--tasks", "cartpole", "--methods", "mppi", "--seeds", "1", "--no-progress"]
+
 FIELDS = {
     "task",
     "method",
@@ -54,6 +64,7 @@ FIELDS = {
     "compile_time_s",
 }
 
+GOOD_LINE = (DATA / "results.jsonl").read_text(encoding="utf-8").splitlines()[0]
 
 pytestmark = pytest.mark.usefixtures("cli_cache_dir")
 
@@ -180,7 +191,15 @@ def test_deterministic(base_run, tmp_path, monkeypatch, capsys):
     assert all(r["median_step_time_s"] is None for r in _records(out))
 
 
-# -- bad arguments -------------------------------------------------------------------------
+def test_small_results_are_json():
+    recs = _records(DATA)
+    assert {r["method"] for r in recs} == {"into", "mppi", "naive", "ilqg"}
+    assert all(FIELDS <= set(r) for r in recs)
+    man = json.loads((DATA / "manifest.json").read_text())
+    assert set(man["pairs"]) == {f"cartpole__{m}" for m in ("into", "mppi", "naive", "ilqg")}
+
+
+# -- bad arguments -----------------------------------------------------------------------
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -261,211 +280,134 @@ def test_bad_args_exit_2(argv, message, tmp_path, capsys):
     assert not (tmp_path / "bad" / "results.jsonl").exists()
 
 
-def test_set_is_json_not_eval():
-    parser = cli.build_parser()
-    task, methods = cli.parse_sets(
-        parser,
-        ["task.horizon=5", "into.noise_sigma=[0.1]", 'into.covariance="schur"', "mppi.k=1e-3"],
-        ["into", "mppi"],
-    )
-    assert task == {"horizon": 5}
-    assert methods == {"into": {"noise_sigma": [0.1], "covariance": "schur"}, "mppi": {"k": 1e-3}}
-    with pytest.raises(SystemExit):
-        cli.parse_sets(parser, ["into.k=__import__('os').getcwd()"], ["into"])
-    name, over = cli.parse_method_spec(parser, "into[k=0.5,covariance=schur]", ["into"])
-    assert (name, over) == ("into", {"k": 0.5, "covariance": "schur"})
-    # A bare word is a preset.
-    assert cli.parse_method_spec(parser, "into[paper]", ["into"]) == ("into", {"preset": "paper"})
-    assert cli.parse_method_spec(parser, "into[paper,k=0.5]", ["into"]) == (
-        "into",
-        {"preset": "paper", "k": 0.5},
-    )
+def _results(tmp_path: Path, *lines: str, manifest: str | None = None) -> str:
+    d = tmp_path / "res"
+    d.mkdir()
+    (d / "results.jsonl").write_text("".join(line + "\n" for line in lines), encoding="utf-8")
+    if manifest is not None:
+        (d / "manifest.json").write_text(manifest, encoding="utf-8")
+    return str(d)
 
 
-@pytest.mark.parametrize(
-    "raw, value",
-    [
-        ("schur", "schur"),
-        ('"schur"', "schur"),
-        ("a-b.c_1", "a-b.c_1"),
-        ("0.2", 0.2),
-        ("1e-3", 1e-3),
-        ("-3", -3),
-        ("true", True),
-        ("false", False),
-        ("null", None),
-        ("[0.1,0.2]", [0.1, 0.2]),
-        ('["a", 1]', ["a", 1]),
-    ],
-)
-def test_one_value_rule_for_set_and_method_labels(raw, value):
-    parser = cli.build_parser()
-    _, over = cli.parse_sets(parser, [f"into.covariance={raw}"], ["into"])
-    assert over == {"into": {"covariance": value}}
-    assert cli.parse_method_spec(parser, f"into[covariance={raw}]", ["into"]) == (
-        "into",
-        {"covariance": value},
-    )
+def _file(tmp_path: Path) -> Path:
+    f = tmp_path / "afile"
+    f.write_text("x", encoding="utf-8")
+    return f
 
 
-@pytest.mark.parametrize("raw", ["0.2)", "a b", "1.2.3", "'schur'", "True", "None", "[1,"])
-def test_a_bad_value_exits_2_naming_the_item(raw, capsys):
-    parser = cli.build_parser()
+def _corrupt_part(tmp_path: Path) -> list[str]:
+    out = tmp_path / "out"
+    (out / "parts").mkdir(parents=True)
+    (out / "parts" / "cartpole__mppi.jsonl").write_text('{"seed": 0}\n{"seed": 1,\n')
+    return [*RUN_MPPI, "--out", str(out), "--resume"]
+
+
+# (argv builder from tmp_path, texts the one error line must contain)
+CASES = {
+    "set-task-defaults-int": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--set", "task.defaults=5"],
+        ["defaults:"],
+    ),
+    "out-is-a-file": (lambda t: [*RUN_MPPI, "--out", str(_file(t))], ["--out", "is a file"]),
+    "out-under-a-file": (
+        lambda t: [*RUN_MPPI, "--out", str(_file(t) / "sub")],
+        ["--out", "cannot create"],
+    ),
+    "out-cannot-be-created": (
+        lambda t: [*RUN_MPPI, "--out", "/proc/into-bench-no/such"],
+        ["--out", "cannot create"],
+    ),
+    "set-horizon-bool": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--set", "task.horizon=true"],
+        ["horizon:", "True"],
+    ),
+    "set-init-noise-nan": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--set", "task.init_noise=NaN"],
+        ["init_noise:", "finite"],
+    ),
+    "resume-corrupt-part": (
+        _corrupt_part,
+        ["--resume", "cartpole__mppi.jsonl: line 2", "--overwrite"],
+    ),
+    "watchdog-negative": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--watchdog-minutes=-1"],
+        ["--watchdog-minutes", "minutes >= 0", "'-1'"],
+    ),
+    "watchdog-not-a-number": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--watchdog-minutes", "soon"],
+        ["--watchdog-minutes", "expected a number of minutes", "'soon'"],
+    ),
+    "watchdog-nan": (
+        lambda t: [*RUN_MPPI, "--out", str(t / "o"), "--watchdog-minutes", "nan"],
+        ["--watchdog-minutes", "finite"],
+    ),
+    "ablate-watchdog-negative": (
+        lambda t: (
+            ["ablate", "--task", "cartpole", "--seeds", "1", "--out", str(t / "o")]
+            + ["--watchdog-minutes=-0.5"]
+        ),
+        ["--watchdog-minutes", "minutes >= 0"],
+    ),
+    "ablate-unknown-task": (
+        lambda t: ["ablate", "--task", "nope", "--seeds", "1", "--out", str(t / "o")],
+        ["--task: unknown task 'nope'"],
+    ),
+    "table-empty-object": (
+        lambda t: ["table", _results(t, GOOD_LINE, "{}")],
+        ["results.jsonl: line 2", "'task'"],
+    ),
+    "table-json-array": (
+        lambda t: ["table", _results(t, "[1, 2]")],
+        ["results.jsonl", "line 1: expected a JSON object, got list"],
+    ),
+    "table-wrong-field-type": (
+        lambda t: ["table", _results(t, json.dumps({"task": "c", "method": "m", "cost": "x"}))],
+        ["results.jsonl: line 1", "'cost'"],
+    ),
+    "plot-empty-object": (
+        lambda t: ["plot", _results(t, "{}")],
+        ["results.jsonl: line 1", "'task'"],
+    ),
+    "table-not-json-line-number": (
+        lambda t: ["table", _results(t, GOOD_LINE, "", GOOD_LINE, '{"task": ')],
+        ["not JSON Lines: line 4"],
+    ),
+    "table-corrupt-manifest": (
+        lambda t: ["table", _results(t, GOOD_LINE, manifest="{not json")],
+        ["manifest.json: not JSON"],
+    ),
+    "table-manifest-not-object": (
+        lambda t: ["table", _results(t, GOOD_LINE, manifest="[1]")],
+        ["manifest.json: expected a JSON object"],
+    ),
+    "table-out-under-a-file": (
+        lambda t: ["table", str(DATA), "--out", str(_file(t) / "x.md")],
+        ["--out", "is a file"],
+    ),
+    "table-out-is-a-folder": (
+        lambda t: ["table", str(DATA), "--out", str(t)],
+        ["--out", "is a folder"],
+    ),
+    "plot-out-is-a-file": (
+        lambda t: ["plot", str(DATA), "--out", str(_file(t))],
+        ["--out", "is a file"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_exits_2_with_one_line(case, tmp_path, capsys):
+    make_argv, texts = CASES[case]
+    argv = make_argv(tmp_path)
     with pytest.raises(SystemExit) as e:
-        cli.parse_sets(parser, [f"into.k={raw}"], ["into"])
-    assert e.value.code == 2
-    assert f"--set 'into.k={raw}'" in capsys.readouterr().err.replace('"', "'")
-    with pytest.raises(SystemExit) as e:
-        cli.parse_method_spec(parser, f"into[k={raw}]", ["into"])
-    assert e.value.code == 2
-    assert "value of k" in capsys.readouterr().err
-
-
-def test_into_paper_preset_is_the_papers_settings_exactly():
-    from into_jax import methods, tasks
-
-    paper = {
-        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
-        "finger_spinner": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
-        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
-        "obstacle_avoidance": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
-    }
-    for name, expected in paper.items():
-        task = tasks.get(name)
-        # The paper's values, with the paper's (off) value of what the recommendation adds.
-        assert methods.hyperparameters("into", task, preset="paper") == {
-            **expected,
-            "candidates": False,
-        }
-        # Overrides win over the preset; the recommended preset adds only its overlay.
-        assert methods.hyperparameters("into", task, preset="paper", k=0.5)["k"] == 0.5
-        assert methods.hyperparameters("into", task, preset="recommended") == {
-            **expected,
-            **methods.RECOMMENDED["into"],
-        }
-        # Either preset's settings, passed back as overrides, give the same settings.
-        for preset in methods.presets("into"):
-            params = methods.hyperparameters("into", task, preset=preset)
-            assert methods.hyperparameters("into", task, **params) == params
-    with pytest.raises(ValueError, match="preset"):
-        methods.hyperparameters("mppi", tasks.get("cartpole"), preset="recommended")
-    with pytest.raises(TypeError, match="into: unexpected hyperparameter 'lamda_'; valid: "):
-        methods.make_controller("into", tasks.get("cartpole"), lamda_=0.1)
-
-
-def test_ablation_variants():
-    from into_jax import methods, tasks
-
-    specs = cli.ablation_specs(tasks.get("cartpole"), methods, {})
-    assert specs[0] == "into"
-    for label in (
-        "into[sample_around=ilqg]",
-        "into[covariance=schur]",
-        "into[k=0]",
-        "into[k=0.5]",
-        "into[beta=0.0001]",
-        "into[beta=0.01]",
-    ):
-        assert label in specs
-    # Variants equal to the default (k = 1, beta x 1, quu, previous) are the baseline.
-    assert "into[k=1]" not in specs and "into[covariance=quu]" not in specs
-    parser = cli.build_parser()
-    pairs = cli.method_pairs(parser, ["cartpole"], specs, {}, {"into": {"lambda_": 0.2}})
-    assert all(p.overrides["lambda_"] == 0.2 for p in pairs)
-    assert {p.overrides.get("k") for p in pairs} >= {0, 0.5}
-
-
-# -- table and plot on committed results ------------------------------------------------------
-def test_table(tmp_path, capsys):
-    md = tmp_path / "table.md"
-    assert cli.main(["table", str(DATA), "--out", str(md)]) == 0
-    text = capsys.readouterr().out
-    assert md.read_text().strip() == text.strip()
-    assert "## Table I (ours)" in text
-    assert "Table I of the paper" in text and "NOT our results" in text
-    for ref in ("6.69e+03", "1.45e+08", "2.12e+11", "8.79e+05", "11.376", "33.13"):
-        assert ref in text
-    for method in ("Ours (InTO)", "MPPI", "Naive", "iLQG"):
-        assert method in text
-    claims = text.split("qualitative claims")[-1]
-    assert claims.count("| **") == 6
-    assert "**not measured**" in claims  # the small results have cartpole only
-    verdicts = dict((c, v) for c, v, _ in report.claims(report.summarize(_records(DATA))))
-    assert verdicts["iLQG fails (0 %) the three contact tasks"] == report.UNMEASURED
-    assert verdicts["iLQG is best on cartpole (lowest cost)"] in (report.HOLDS, report.FAILS)
-
-
-def test_table_of_several_folders_joins_them_and_refuses_a_repeated_episode(tmp_path, capsys):
-    # A second folder with the same episodes under another task name joins the table;
-    # the same episodes in two folders are refused (exit 2, naming both folders).
-    other = tmp_path / "other"
-    other.mkdir()
-    lines = (DATA / "results.jsonl").read_text().splitlines()
-    renamed = [json.dumps({**json.loads(line), "task": "push_object"}) for line in lines]
-    (other / "results.jsonl").write_text("\n".join(renamed) + "\n")
-    assert cli.main(["table", str(DATA), str(other), str(DATA)]) == 0
-    text = capsys.readouterr().out
-    claims = text.split("qualitative claims")[-1]
-    assert "push_object" in claims and "cartpole" in claims
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    (copy / "results.jsonl").write_text((DATA / "results.jsonl").read_text())
-    with pytest.raises(SystemExit) as e:
-        cli.main(["table", str(DATA), str(copy)])
-    assert e.value.code == 2
+        cli.main(argv)
     err = capsys.readouterr().err
-    assert str(copy) in err and str(DATA) in err and "seed 0" in err
-
-
-def test_table_missing_dir(tmp_path, capsys):
-    with pytest.raises(SystemExit) as e:
-        cli.main(["table", str(tmp_path)])
-    assert e.value.code == 2
-    assert "results.jsonl" in capsys.readouterr().err
-
-
-def test_plot(tmp_path):
-    pytest.importorskip("matplotlib")
-    assert cli.main(["plot", str(DATA), "--out", str(tmp_path / "plots")]) == 0
-    names = {"cost.png", "success.png", "planning_time.png", "cost_curve.png"}
-    assert {p.name for p in (tmp_path / "plots").iterdir()} == names
-    for name in names:
-        data = (tmp_path / "plots" / name).read_bytes()
-        assert len(data) > 1000 and data[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_small_results_are_json():
-    recs = _records(DATA)
-    assert {r["method"] for r in recs} == {"into", "mppi", "naive", "ilqg"}
-    assert all(FIELDS <= set(r) for r in recs)
-    man = json.loads((DATA / "manifest.json").read_text())
-    assert set(man["pairs"]) == {f"cartpole__{m}" for m in ("into", "mppi", "naive", "ilqg")}
-
-
-# -- video ---------------------------------------------------------------------------------
-def test_video_frame_count(tmp_path, capsys):
-    try:
-        video._writer()
-    except video.VideoUnavailable as err:
-        pytest.skip(str(err))
-    out = tmp_path / "ep.mp4"
-    argv = ["video", "--task", "cartpole", "--method", "mppi", "--seed", "0", "--steps", "6"]
-    rc = cli.main(
-        [*argv, "--every", "2", *TINY, "--width", "64", "--height", "48", "--out", str(out)]
-    )
-    captured = capsys.readouterr()
-    if rc == 1 and "OpenGL" in captured.err:
-        pytest.skip(captured.err.strip())
-    assert rc == 0, captured.err
-    expected = video.frame_count(6, 2)  # states 0, 2, 4, 6 (no success within 6 steps)
-    assert f"wrote {expected} frames" in captured.out
-    assert out.stat().st_size > 0
-    import imageio.v2 as imageio
-
-    with imageio.get_reader(out) as reader:  # (list(reader) would ask len(): inf)
-        frames = [frame for frame in reader]
-    assert len(frames) == expected
-    assert frames[0].shape == (48, 64, 3)
+    assert e.value.code == 2, err
+    assert "Traceback" not in err
+    errors = [line for line in err.splitlines() if ": error: " in line]
+    assert len(errors) == 1, err
+    for text in texts:
+        assert text in errors[0], errors[0]
 
 
 def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
@@ -501,54 +443,205 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
     assert "Predictive sampling" not in table_i and "| ps |" in per_method
 
 
-def test_claim_verdicts_need_every_task_to_hold_outright():
-    from into_jax_benchmarks import report
+# -- the folder lock ---------------------------------------------------------------------
+HOLD = """
+import fcntl, os, sys, time
+fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT, 0o644)
+fcntl.flock(fd, fcntl.LOCK_EX)
+os.pwrite(fd, f"{os.getpid()}\\n".encode(), 0)
+print("locked", flush=True)
+time.sleep(120)
+"""
 
-    tasks_all = report.TASK_ORDER
-    assert report._verdict(True, list(tasks_all), tasks_all) == report.HOLDS
-    assert report._verdict(True, ["cartpole"], tasks_all) == report.PARTIAL
-    assert report._verdict(False, ["cartpole"], tasks_all) == report.FAILS
+
+@pytest.fixture
+def held_lock(tmp_path):
+    """A second process that holds DIR's lock (as a running into-bench would)."""
+    out = tmp_path / "locked"
+    out.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(out / cli.LOCK_NAME)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout.readline().strip() == "locked"
+        yield out, proc.pid
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize("command", ["run", "ablate"])
+def test_second_run_into_a_locked_folder_exits_2(command, held_lock, monkeypatch, capsys):
+    out, pid = held_lock
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("built a task before taking the lock")
+
+    from into_jax import tasks
+
+    monkeypatch.setattr(runner, "build", no_build)
+    monkeypatch.setattr(tasks, "get", no_build)
+    argv = (
+        [*RUN_MPPI, "--out", str(out)]
+        if command == "run"
+        else ["ablate", "--task", "cartpole", "--seeds", "1", "--out", str(out)]
+    )
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{out} is in use by pid {pid}" in err and "Traceback" not in err
+    assert time.perf_counter() - t0 < 30
+    assert not (out / "parts").exists() and not (out / "manifest.json").exists()
+
+
+def test_lock_held_by_this_process_stops_a_cli_subprocess(tmp_path):
+    """The other direction: this process holds the lock the CLI takes; ``python -m
+    into_jax_benchmarks.cli run`` in a second process exits 2 naming our pid."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    parser = cli.build_parser()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    with cli.lock_folder(parser, out) as lock:
+        assert lock.read_text().strip() == str(os.getpid())
+        proc = subprocess.run(
+            [sys.executable, "-m", "into_jax_benchmarks.cli", *RUN_MPPI, "--out", str(out)],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    assert proc.returncode == 2, proc.stderr
+    assert f"{out} is in use by pid {os.getpid()}" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    # Released: the lock can be taken again at once.
+    with cli.lock_folder(parser, out):
+        pass
+
+
+# -- the watchdog ------------------------------------------------------------------------
+def _fake_pair(sleep_s: float):
+    """A stand-in for ``runner.run_pair`` that takes ``sleep_s`` and compiles nothing."""
+    template = json.loads(GOOD_LINE)
+
+    def slow_pair(pair, seeds, *args, **kwargs):
+        time.sleep(sleep_s)
+        return [
+            dict(template, task=pair.task, method=pair.method, label=pair.label, seed=s)
+            for s in seeds
+        ]
+
+    return slow_pair
+
+
+def test_watchdog_reports_a_stalled_pair_and_lets_it_finish(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(runner, "WATCHDOG_POLL_S", 0.01)
+    monkeypatch.setattr(runner, "run_pair", _fake_pair(0.6))
+    out = tmp_path / "o"
+    # 0.003 minutes = 0.18 s without progress.
+    assert cli.main([*RUN_MPPI, "--out", str(out), "--watchdog-minutes", "0.003"]) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "watchdog" in line]
+    ours = [line for line in lines if "cartpole__mppi has made no progress for" in line]
+    assert ours, err
+    line = ours[0]
+    assert line.startswith("into-bench: watchdog: ") and "minutes" in line
+    assert 'docs/PERF.md, "The CPU hang"' in line and "not stopped" in line
+    stacks = sorted(out.glob("watchdog-*.txt"))
+    assert len(stacks) == len(lines)  # one file per report, each name unique
+    path = Path(line.rsplit("Python stacks of all threads: ", 1)[1])
+    assert path in stacks
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("into-bench watchdog: no progress in cartpole__mppi")
+    assert "slow_pair" in text  # the main thread's stack, caught in the stalled pair
+    assert "Thread 0x" in text or "Current thread" in text
+    # The run itself went on to the end.
+    assert len(cli.read_jsonl(out / "results.jsonl")) == 1
+
+
+@pytest.mark.parametrize("minutes", ["0.5", "0"])
+def test_watchdog_is_silent_on_a_normal_run_and_off_at_0(minutes, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(runner, "WATCHDOG_POLL_S", 0.01)
+    # With 0 the watchdog is off: even a pair far slower than the polls is not reported.
+    monkeypatch.setattr(runner, "run_pair", _fake_pair(0.0 if minutes != "0" else 0.3))
+    out = tmp_path / "o"
+    assert cli.main([*RUN_MPPI, "--out", str(out), "--watchdog-minutes", minutes]) == 0
+    assert "watchdog" not in capsys.readouterr().err
+    assert not list(out.glob("watchdog-*"))
+
+
+# -- video -------------------------------------------------------------------------------
+def test_video_frame_count(tmp_path, capsys):
+    try:
+        video._writer()
+    except video.VideoUnavailable as err:
+        pytest.skip(str(err))
+    out = tmp_path / "ep.mp4"
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--seed", "0", "--steps", "6"]
+    rc = cli.main(
+        [*argv, "--every", "2", *TINY, "--width", "64", "--height", "48", "--out", str(out)]
+    )
+    captured = capsys.readouterr()
+    if rc == 1 and "OpenGL" in captured.err:
+        pytest.skip(captured.err.strip())
+    assert rc == 0, captured.err
+    expected = video.frame_count(6, 2)  # states 0, 2, 4, 6 (no success within 6 steps)
+    assert f"wrote {expected} frames" in captured.out
+    assert out.stat().st_size > 0
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(out) as reader:  # (list(reader) would ask len(): inf)
+        frames = [frame for frame in reader]
+    assert len(frames) == expected
+    assert frames[0].shape == (48, 64, 3)
 
 
 @pytest.mark.parametrize(
-    "folder",
-    ["table_cpu_cartpole20", "table_cpu_finger_full", "table_cpu_push_full"],
+    "extra, text",
+    [
+        (["--fps", "-1"], "--fps: must be a finite number > 0, got '-1'"),
+        (["--fps", "0"], "--fps: must be a finite number > 0, got '0'"),
+        (["--fps", "nan"], "--fps: must be a finite number > 0"),
+        (["--seed", "4294967296"], "--seed: must be an integer in 0..4294967295"),
+        (["--camera", "nosuch"], "--camera 'nosuch': the cartpole model has no such camera; "),
+        (["--camera", "3"], "allowed: -1 (the free camera)"),
+        (["--set", "into.k=0.5"], "--set into.*: method 'into' is not --method"),
+        (["--steps", str(10**12)], f"an episode budget of {10**12} steps"),
+        (["--steps", str(10**6), "--width", "4000", "--height", "4000"], "the frames need"),
+        (["--out", ""], "--out: empty"),
+    ],
 )
-def test_committed_full_tables_keep_their_settings(folder):
-    # A setting added later (spec.ADDED_LATER, e.g. iLQG's line_search) must not change
-    # what the committed folders recorded, or `--resume` on them would redo every pair.
-    # They were made with iLQG's jacfwd linearisation, the default then: with it named,
-    # today's settings are theirs; with today's default ("implicit") the methods that
-    # run iLQG differ in that one key, so `--resume` reruns them (their results change).
-    from into_jax import methods, tasks
-    from into_jax_benchmarks import spec
+def test_video_refuses_bad_arguments_before_compiling(extra, text, tmp_path, monkeypatch, capsys):
+    def no_record(*args, **kwargs):
+        raise AssertionError("compiled an episode")
 
-    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
-    pairs = json.loads((root / "manifest.json").read_text())["pairs"]
-    assert pairs
-    built = {}  # building a task traces its functions: once per task config
-    for key, rec in pairs.items():
-        s = rec.get("settings", rec)
-        config = json.dumps([s["task"], s.get("task_overrides", {})], sort_keys=True)
-        if config not in built:
-            built[config] = tasks.get(s["task"], **s.get("task_overrides", {}))
-        task = built[config]
-        runs_ilqg = "derivatives" in methods.valid_keys(s["method"])
-        then = {"derivatives": "jacfwd"} if runs_ilqg else {}
-        eff = spec.effective_hyperparameters(s["method"], task, {**then, **s["overrides"]})
-        if runs_ilqg and "derivatives" not in s["overrides"]:
-            del eff["derivatives"]  # the default then, so not recorded
-        assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
-        now = spec.effective_hyperparameters(s["method"], task, s["overrides"])
-        if runs_ilqg and s["method"] != "ps":
-            assert now.get("derivatives") == "implicit", key
+    monkeypatch.setattr(video, "record", no_record)
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--out", str(tmp_path / "e.mp4")]
+    with pytest.raises(SystemExit) as e:
+        cli.main([*argv, *TINY, *extra])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "Traceback" not in err
+    assert text in err
+    assert not list(tmp_path.iterdir())
 
 
-# -- errors after validation (issue 27) --------------------------------------------------------
+def test_video_takes_the_free_camera_by_id(tmp_path, monkeypatch, capsys):
+    seen = {}
+    monkeypatch.setattr(video, "record", lambda task, ctrl, **kw: seen.update(kw) or 3)
+    argv = ["video", "--task", "cartpole", "--method", "mppi", "--camera", "-1", *TINY]
+    assert cli.main([*argv, "--out", str(tmp_path / "e.mp4")]) == 0
+    assert seen["camera"] == "-1" and "wrote 3 frames" in capsys.readouterr().out
+
+
+# -- errors after validation -------------------------------------------------------------
 # These fail (or run) before any compile: runner.run_pair is replaced by a stand-in that
 # returns one real record per seed, with the pair's fingerprint (so --resume accepts it).
 GOOD = json.loads((DATA / "results.jsonl").read_text(encoding="utf-8").splitlines()[0])
+
 FAKE_RUN = ["run", *RUN]  # two pairs, two seeds (nothing compiles with _fake_pairs)
+
 REAL_ATOMIC_WRITE = store.atomic_write
 
 
@@ -755,43 +848,6 @@ def test_folder_problems_are_found_before_anything_runs(problem, tmp_path, monke
         assert stat.S_ISFIFO(os.stat(out / "results.jsonl").st_mode)
 
 
-@pytest.mark.parametrize(
-    "extra, text",
-    [
-        (["--fps", "-1"], "--fps: must be a finite number > 0, got '-1'"),
-        (["--fps", "0"], "--fps: must be a finite number > 0, got '0'"),
-        (["--fps", "nan"], "--fps: must be a finite number > 0"),
-        (["--seed", "4294967296"], "--seed: must be an integer in 0..4294967295"),
-        (["--camera", "nosuch"], "--camera 'nosuch': the cartpole model has no such camera; "),
-        (["--camera", "3"], "allowed: -1 (the free camera)"),
-        (["--set", "into.k=0.5"], "--set into.*: method 'into' is not --method"),
-        (["--steps", str(10**12)], f"an episode budget of {10**12} steps"),
-        (["--steps", str(10**6), "--width", "4000", "--height", "4000"], "the frames need"),
-        (["--out", ""], "--out: empty"),
-    ],
-)
-def test_video_refuses_bad_arguments_before_compiling(extra, text, tmp_path, monkeypatch, capsys):
-    def no_record(*args, **kwargs):
-        raise AssertionError("compiled an episode")
-
-    monkeypatch.setattr(video, "record", no_record)
-    argv = ["video", "--task", "cartpole", "--method", "mppi", "--out", str(tmp_path / "e.mp4")]
-    with pytest.raises(SystemExit) as e:
-        cli.main([*argv, *TINY, *extra])
-    err = capsys.readouterr().err
-    assert e.value.code == 2 and "Traceback" not in err
-    assert text in err
-    assert not list(tmp_path.iterdir())
-
-
-def test_video_takes_the_free_camera_by_id(tmp_path, monkeypatch, capsys):
-    seen = {}
-    monkeypatch.setattr(video, "record", lambda task, ctrl, **kw: seen.update(kw) or 3)
-    argv = ["video", "--task", "cartpole", "--method", "mppi", "--camera", "-1", *TINY]
-    assert cli.main([*argv, "--out", str(tmp_path / "e.mp4")]) == 0
-    assert seen["camera"] == "-1" and "wrote 3 frames" in capsys.readouterr().out
-
-
 def test_an_unexpected_error_is_one_line_unless_debugging(tmp_path, monkeypatch, capsys):
     def broken(*args, **kwargs):
         raise ZeroDivisionError("deep inside\nmore lines")
@@ -817,191 +873,6 @@ def test_resume_command():
     # quick starts over by default, but not with --resume.
     args = cli.build_parser().parse_args(["quick", "--resume"])
     assert args.overwrite is None and args.resume
-
-
-# -- never writing over what is not ours --------------------------------------------------------
-def test_table_out_writes_into_a_fifo_and_leaves_it_a_fifo(tmp_path, capsys):
-    fifo = tmp_path / "pipe"
-    os.mkfifo(fifo)
-    # Nobody reads it: refused at once (no hang), the FIFO left as it is.
-    with pytest.raises(SystemExit) as e:
-        cli.main(["table", str(DATA), "--out", str(fifo)])
-    assert e.value.code == 2
-    assert "is a FIFO that nobody reads" in capsys.readouterr().err
-    # A reader (and a writer of ours that holds it open until the table is written, so
-    # that the reader sees the end only after the table).
-    rfd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
-    hold = os.open(fifo, os.O_WRONLY)
-    os.set_blocking(rfd, True)
-    got: list[bytes] = []
-
-    def read():
-        while chunk := os.read(rfd, 1 << 16):
-            got.append(chunk)
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    try:
-        assert cli.main(["table", str(DATA), "--out", str(fifo)]) == 0
-    finally:
-        os.close(hold)
-        reader.join(timeout=30)
-        os.close(rfd)
-    text = capsys.readouterr().out
-    assert b"".join(got) == (text.strip() + "\n").encode()
-    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and sorted(tmp_path.iterdir()) == [fifo]
-
-
-def test_table_out_onto_a_character_device_writes_in_place(tmp_path, capsys):
-    """A private copy of /dev/null (where the system allows one): never the real node."""
-    node = tmp_path / "null"
-    try:
-        os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, 3))
-    except (PermissionError, OSError) as err:
-        pytest.skip(f"cannot make a device node here: {err}")
-    rdev = os.stat(node).st_rdev
-    assert cli.main(["table", str(DATA), "--out", str(node)]) == 0
-    assert "## Table I (ours)" in capsys.readouterr().out
-    st = os.stat(node)
-    assert stat.S_ISCHR(st.st_mode) and st.st_rdev == rdev
-    assert sorted(tmp_path.iterdir()) == [node]  # no temporary file left
-
-
-def test_plot_leaves_a_fifo_in_its_folder_as_it_is(tmp_path, capsys):
-    pytest.importorskip("matplotlib")
-    os.mkfifo(tmp_path / "cost.png")  # nobody reads it
-    assert cli.main(["plot", str(DATA), "--out", str(tmp_path)]) == 1
-    line = _error_line(capsys.readouterr().err)
-    assert line == (
-        f"into-bench plot: error: cannot write {tmp_path / 'cost.png'}: is a FIFO that nobody "
-        "reads (left as it is)"
-    )
-    assert stat.S_ISFIFO(os.stat(tmp_path / "cost.png").st_mode)
-
-
-def test_atomic_write_keeps_links_and_modes_and_refuses_folders(tmp_path):
-    target = tmp_path / "real.md"
-    target.write_text("old")
-    target.chmod(0o600)
-    link = tmp_path / "link.md"
-    link.symlink_to(target)
-    cli.atomic_write(link, "new")
-    assert link.is_symlink() and target.read_text() == "new"
-    assert stat.S_IMODE(target.stat().st_mode) == 0o600
-    folder = tmp_path / "folder"
-    folder.mkdir()
-    with pytest.raises(IsADirectoryError, match="is a folder, not a file"):
-        cli.atomic_write(folder, "x")
-    assert folder.is_dir() and not list(folder.iterdir())
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "link.md", "real.md"]
-
-
-# -- one folder, however spelt ------------------------------------------------------------------
-def test_two_spellings_of_one_folder_are_one_folder(tmp_path, capsys):
-    assert cli.main(["table", str(DATA)]) == 0
-    alone = capsys.readouterr().out
-    link = tmp_path / "link"
-    link.symlink_to(DATA)
-    spellings = [
-        str(DATA),
-        str(DATA) + "/",
-        os.path.relpath(DATA),
-        str(DATA / "." / "parts" / ".."),
-        str(link),
-    ]
-    assert cli.main(["table", *spellings]) == 0
-    assert capsys.readouterr().out == alone
-    # Writing the table over one of its inputs is refused, however spelt.
-    with pytest.raises(SystemExit) as e:
-        cli.main(["table", str(link) + "/", "--out", str(DATA / "results.jsonl")])
-    assert e.value.code == 2
-    assert "is an input of the table" in capsys.readouterr().err
-
-
-# -- the report's intervals and decisions (issue 24) ------------------------------------------
-def _rows(costs_a, ok_a, costs_b, ok_b, seeds_b=None):
-    from into_jax_benchmarks import report
-
-    def recs(label, costs, ok, seeds):
-        return [
-            dict(task="cartpole", method="into", label=label, seed=s, cost=c, success=o)
-            for s, c, o in zip(seeds, costs, ok, strict=True)
-        ]
-
-    seeds_a = list(range(len(costs_a)))
-    stats = report.summarize(
-        recs("into", costs_a, ok_a, seeds_a)
-        + recs("mppi", costs_b, ok_b, seeds_b if seeds_b is not None else seeds_a)
-    )
-    return stats[("cartpole", "into")], stats[("cartpole", "mppi")]
-
-
-def test_bootstrap_comparison_pairs_seeds_and_brackets_the_estimate():
-    from into_jax_benchmarks import report
-
-    # a is half of b on every seed: the paired ratio is exactly 0.5 in every resample.
-    a, b = _rows([1.0, 2.0, 3.0, 4.0], [True] * 4, [2.0, 4.0, 6.0, 8.0], [True] * 4)
-    c = report.bootstrap_comparison(a, b)
-    assert c["paired"] and c["ratio"] == pytest.approx(0.5)
-    assert c["ratio_ci"] == pytest.approx((0.5, 0.5))
-    assert c["d_success"] == 0 and c["d_success_ci"] == (0.0, 0.0)
-    assert report.comparison_verdict(c) == "better"
-    # Success first: 4/4 against 0/4 is better whatever the cost.
-    a, b = _rows([9.0] * 4, [True] * 4, [1.0] * 4, [False] * 4)
-    c = report.bootstrap_comparison(a, b)
-    assert c["d_success"] == 100 and c["d_success_ci"][0] == 100
-    assert report.comparison_verdict(c) == "better"
-    # Overlapping, noisy costs on other seeds: unpaired, and no difference shown.
-    a, b = _rows([1.0, 5.0, 2.0, 6.0], [True] * 4, [2.0, 4.0, 1.0, 6.0], [True] * 4, [7, 8, 9, 10])
-    c = report.bootstrap_comparison(a, b)
-    assert not c["paired"]
-    lo, hi = c["ratio_ci"]
-    assert lo < c["ratio"] < hi and lo < 1 < hi
-    assert report.comparison_verdict(c) == "no difference shown"
-
-
-def test_table_filters_seeds_and_renders_decisions(tmp_path):
-    from into_jax_benchmarks import report
-
-    base = dict(
-        task="cartpole", method="into", label="into", success=True, cost=1.0, planning_time_s=1.0
-    )
-    decided = dict(
-        ess_median=1.0,
-        won_by_previous_frac=0.25,
-        won_by_ilqg_frac=0.75,
-        won_by_q_frac=0.0,
-        won_by_c_frac=0.0,
-        pick_changed_frac=0.5,
-        kl_share_median=0.4,
-        beta_median=1e-3,
-    )
-    records = [dict(base, seed=s, **decided) for s in (0, 1, 100)]
-    records += [dict(base, label="mppi", method="mppi", seed=s, cost=3.0) for s in (0, 1, 100)]
-    text = report.full_report(records)
-    assert "## Who decided the samplers' steps" in text
-    assert "| Cartpole | into |  | 1 | 0.25 | 0.75 | 0.00 | 0.00 | 0.50 | 0.40 | 0.001 |" in text
-    assert (
-        "| Cartpole | mppi | 3 / 3 paired | +0 [+0, +0] | 0.333 [0.333, 0.333] | better |" in text
-    )
-    assert cli.seed_ranges("0-1,100") == frozenset({0, 1, 100})
-    with pytest.raises(argparse.ArgumentTypeError, match="seed ranges"):
-        cli.seed_ranges("0-x")
-    with pytest.raises(argparse.ArgumentTypeError, match="A <= B"):
-        cli.seed_ranges("5-1")
-
-
-def test_method_values_may_name_another_method():
-    parser = cli.build_parser()
-    pairs = cli.method_pairs(
-        parser, ["cartpole", "finger_spinner"], ["ps[use_ilqg=true,num_samples=@into]"], {}, {}
-    )
-    assert [p.overrides["num_samples"] for p in pairs] == [3, 10]
-    assert {p.label for p in pairs} == {"ps[use_ilqg=true,num_samples=@into]"}
-    with pytest.raises(SystemExit):
-        cli.method_pairs(parser, ["cartpole"], ["ps[num_samples=@nosuch]"], {}, {})
-    with pytest.raises(SystemExit):
-        cli.method_pairs(parser, ["cartpole"], ["ps[noise_sigma=@ilqg]"], {}, {})
 
 
 def test_gpu_command_buffers_set_xla_flags_only_before_jax(monkeypatch, capsys):

@@ -215,3 +215,35 @@ def test_a_task_that_is_not_a_task_is_a_type_error_naming_task(task, short_cartp
         methods.hyperparameters("mppi", task)
     with pytest.raises(TypeError, match="^method: expected a method name"):
         methods.make_controller(["into"], short_cartpole)
+
+
+def test_into_paper_preset_is_the_papers_settings_exactly():
+    from into_jax import methods, tasks
+
+    paper = {
+        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
+        "finger_spinner": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
+        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
+        "obstacle_avoidance": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
+    }
+    for name, expected in paper.items():
+        task = tasks.get(name)
+        # The paper's values, with the paper's (off) value of what the recommendation adds.
+        assert methods.hyperparameters("into", task, preset="paper") == {
+            **expected,
+            "candidates": False,
+        }
+        # Overrides win over the preset; the recommended preset adds only its overlay.
+        assert methods.hyperparameters("into", task, preset="paper", k=0.5)["k"] == 0.5
+        assert methods.hyperparameters("into", task, preset="recommended") == {
+            **expected,
+            **methods.RECOMMENDED["into"],
+        }
+        # Either preset's settings, passed back as overrides, give the same settings.
+        for preset in methods.presets("into"):
+            params = methods.hyperparameters("into", task, preset=preset)
+            assert methods.hyperparameters("into", task, **params) == params
+    with pytest.raises(ValueError, match="preset"):
+        methods.hyperparameters("mppi", tasks.get("cartpole"), preset="recommended")
+    with pytest.raises(TypeError, match="into: unexpected hyperparameter 'lamda_'; valid: "):
+        methods.make_controller("into", tasks.get("cartpole"), lamda_=0.1)

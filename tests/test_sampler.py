@@ -453,3 +453,23 @@ def test_sample_kinds_traced_and_checked():
     assert sampler.sample_kinds(3).tolist() == [2, 2, 2]
     with pytest.raises(ValueError, match="num_from_c: at most 2 of 5"):
         sampler.sample_kinds(5, candidates=True, ilqg_candidate=True, num_from_c=3)
+
+
+def test_diagnostics_in_closed_form():
+    S = jnp.array([1.0, 3.0, 2.0])
+    prior = jnp.array([0.0, 10.0, -1.0])
+    lam = jnp.asarray(0.5)
+    w, _ = weights.normalize(-S / lam + prior)
+    d = sampler.diagnose(S, prior, lam, w)
+    # log w = (-2, 4, -5): the prior makes sample 1 win though sample 0 is cheapest.
+    assert not bool(d.greedy)
+    np.testing.assert_allclose(d.cost_range, (3.0 - 1.0) / 0.5, rtol=1e-6)
+    np.testing.assert_allclose(d.prior_range, 11.0, rtol=1e-6)
+    np.testing.assert_allclose(d.max_weight, 1 / (1 + np.exp(-6) + np.exp(-9)), rtol=1e-6)
+    # A cold temperature makes the cheapest win: greedy.
+    w2, _ = weights.normalize(-S / 1e-3 + prior)
+    assert bool(sampler.diagnose(S, prior, jnp.asarray(1e-3), w2).greedy)
+    # Non-finite samples are left out of the spreads.
+    S3 = jnp.array([1.0, jnp.inf, 2.0])
+    w3, _ = weights.normalize(-S3 / lam + prior)
+    np.testing.assert_allclose(sampler.diagnose(S3, prior, lam, w3).cost_range, 2.0, rtol=1e-6)

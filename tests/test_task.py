@@ -1,56 +1,60 @@
-"""Input checks of the task API and ``run_episode`` (issue 14), and the collision check
-that refuses only geometry that can actually collide. Traces only; nothing compiles."""
+"""The task API on any MJCF (``into_jax.task``): bad input is named, values are checked
+and not converted, and the collision check refuses only geometry that can actually
+collide. Traces only; nothing compiles."""
 
 import warnings
 
 import jax
 import jax.numpy as jnp
 import pytest
+from slider_models import slider_kwargs, slider_xml
 
 import into_jax
-from into_jax import mpc
 
-SLIDER = """
+GOOD = """
 <mujoco model="slider">
-  {option}
   <worldbody>
-    {world}
-    <body name="block" pos="0 0 0.5">
+    <body name="block">
       <joint name="x" type="slide" axis="1 0 0"/>
-      <geom name="block" type="{geom}" size="0.05 0.05 0.05" mass="1" {bits}/>
-      {body}
+      <geom name="block" type="{geom}" size="0.05 0.05 0.05" mass="1"/>
     </body>
   </worldbody>
-  {extra}
   <actuator><motor joint="x" ctrlrange="-1 1" ctrllimited="true"/></actuator>
 </mujoco>
 """
-FLOOR = '<geom name="floor" type="{floor}" size="1 1 0.1" pos="0 0 -0.5" {bits}/>'
-
-
-def _xml(geom="box", floor=None, option="", bits="", floor_bits="", body="", extra=""):
-    world = "" if floor is None else FLOOR.format(floor=floor, bits=floor_bits)
-    return SLIDER.format(option=option, world=world, geom=geom, bits=bits, body=body, extra=extra)
-
-
-def _kwargs(**over):
-    kw = dict(
-        running_cost=lambda x, u: jnp.sum(x**2) + jnp.sum(u**2),
-        terminal_cost=lambda x: jnp.sum(x**2),
-        success=lambda x: jnp.abs(x[0]) < 0.1,
-        horizon=5,
-        episode_steps=10,
-        x0=jnp.zeros(2),
-    )
-    kw.update(over)
-    return kw
 
 
 # -- bad arguments ---------------------------------------------------------------------------
+def test_broken_mjcf_names_mujocos_message():
+    with pytest.raises(ValueError, match=r"mjcf: MuJoCo could not load the model: .*"):
+        into_jax.make_task("<mujoco><worldbody><body></mujoco>", **slider_kwargs())
+    with pytest.raises(ValueError, match="mjcf: no such file"):
+        into_jax.make_task("/nonexistent/model.xml", **slider_kwargs())
+
+
 @pytest.mark.parametrize("mjcf", [None, 123, 1.5, ["<mujoco/>"]])
 def test_make_task_names_mjcf_for_a_wrong_type(mjcf):
     with pytest.raises(TypeError, match="^mjcf: expected an MJCF file path"):
-        into_jax.make_task(mjcf, **_kwargs())
+        into_jax.make_task(mjcf, **slider_kwargs())
+
+
+@pytest.mark.parametrize(
+    "over, match",
+    [
+        (dict(running_cost=lambda x, u: x), "running_cost: must return a scalar"),
+        (dict(terminal_cost=lambda x: x[:1]), "terminal_cost: must return a scalar"),
+        (dict(running_cost=lambda x, u: jnp.sum(x).astype(jnp.int32)), "float scalar"),
+        (dict(running_cost=lambda x, u: x @ jnp.ones(3)), "running_cost: failed"),
+        (dict(running_cost=3.0), "running_cost: expected a callable"),
+        (dict(contact_cost=lambda x, f: f), "contact_cost: must return a scalar"),
+        (dict(success=lambda x: x > 0), "success: must return a scalar"),
+        (dict(x0=jnp.zeros(3)), r"x0: expected shape \(2,\)"),
+        (dict(horizon=0), "horizon"),
+    ],
+)
+def test_bad_costs_and_settings_are_named(over, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        into_jax.make_task(GOOD.format(geom="box"), **slider_kwargs(**over))
 
 
 @pytest.mark.parametrize(
@@ -70,72 +74,61 @@ def test_make_task_names_mjcf_for_a_wrong_type(mjcf):
 )
 def test_bad_task_settings_are_named(over, error, match):
     with pytest.raises(error, match=match):
-        into_jax.make_task(_xml(), **_kwargs(**over))
+        into_jax.make_task(slider_xml(), **slider_kwargs(**over))
 
 
-@pytest.fixture(scope="module")
-def slider():
-    task = into_jax.make_task(_xml(), **_kwargs(x0=[0, 0], init_noise=[0.1, 0.0]))
-    return task, into_jax.make_controller("mppi", task, num_samples=2, lambda_=0.1, noise_sigma=0.2)
+def test_custom_task_accepts_a_loaded_model_and_file(tmp_path):
+    path = tmp_path / "slider.xml"
+    path.write_text(GOOD.format(geom="box"))
+    task = into_jax.make_task(str(path), **slider_kwargs())
+    assert task.name == "slider" and task.nx == 2 and task.nu == 1
+    assert float(task.u_lower[0]) == -1.0 and float(task.u_upper[0]) == 1.0
 
 
-def test_task_accepts_list_and_integer_x0(slider):
-    task, _ = slider
+def test_task_accepts_list_and_integer_x0():
+    task = into_jax.make_task(slider_xml(), **slider_kwargs(x0=[0, 0], init_noise=[0.1, 0.0]))
     assert task.x0.dtype == jnp.float32 and task.x0.shape == (2,)
-    task2 = into_jax.make_task(_xml(), **_kwargs(x0=jnp.array([1, 0], jnp.int32)))
+    task2 = into_jax.make_task(slider_xml(), **slider_kwargs(x0=jnp.array([1, 0], jnp.int32)))
     assert task2.x0.dtype == jnp.float32 and float(task2.x0[0]) == 1.0
 
 
-@pytest.mark.parametrize(
-    "x0", [[0.2, 0.0], [1, 0], jnp.array([1, 0], jnp.int32)], ids=["floats", "ints", "int32"]
-)
-def test_run_episode_converts_list_and_integer_x0_to_float(slider, x0):
-    task, ctrl = slider
-    out = jax.eval_shape(lambda key: mpc.run_episode(task, ctrl, x0, key, 3), jax.random.key(0))
-    assert out.X.shape == (4, 2) and out.X.dtype == jnp.float32
-    assert out.total_cost.dtype == jnp.float32
+# -- collision geometry: refuse only what can collide ----------------------------------------
+@pytest.mark.parametrize("geom", ["cylinder", "ellipsoid"])
+def test_geometry_mjx_cannot_collide_is_rejected(geom):
+    # Only geometry that can collide counts (issue 14): the block needs a partner that
+    # MJX cannot collide it with, here a box floor (a lone block is accepted: below).
+    floor = '<worldbody>\n    <geom name="floor" type="box" size="1 1 0.1" pos="0 0 -0.5"/>'
+    xml = GOOD.format(geom=geom).replace("<worldbody>", floor, 1)
+    with pytest.raises(ValueError, match=f"block \\(mjGEOM_{geom.upper()}\\)"):
+        into_jax.make_task(xml, **slider_kwargs())
 
 
-@pytest.mark.parametrize("num_steps", [2.7, 3.0, True, "3"])
-def test_run_episode_num_steps_must_be_an_integer(slider, num_steps):
-    task, ctrl = slider
-    with pytest.raises(TypeError, match="num_steps: expected an integer"):
-        mpc.run_episode(task, ctrl, task.x0, jax.random.key(0), num_steps)
-
-
-def test_run_episode_names_a_bad_x0(slider):
-    task, ctrl = slider
-    with pytest.raises(ValueError, match=r"x0: expected a state of shape \(2,\)"):
-        mpc.run_episode(task, ctrl, [0.0, 0.0, 0.0], jax.random.key(0), 3)
-    with pytest.raises(TypeError, match="x0:"):
-        mpc.run_episode(task, ctrl, ["a", "b"], jax.random.key(0), 3)
-
-
-# -- collision geometry: refuse only what can collide ------------------------------------------
 @pytest.mark.parametrize(
     "xml",
     [
         # Contacts switched off: a cylinder over a box (a pair MJX cannot collide).
-        _xml("cylinder", "box", option='<option><flag contact="disable"/></option>'),
-        _xml("cylinder", "box", option='<option><flag constraint="disable"/></option>'),
-        _xml("ellipsoid", "box", option='<option><flag contact="disable"/></option>'),
+        slider_xml("cylinder", "box", option='<option><flag contact="disable"/></option>'),
+        slider_xml("cylinder", "box", option='<option><flag constraint="disable"/></option>'),
+        slider_xml("ellipsoid", "box", option='<option><flag contact="disable"/></option>'),
         # Bits that match no other geom.
-        _xml(
+        slider_xml(
             "cylinder",
             "box",
             bits='contype="2" conaffinity="2"',
             floor_bits='contype="1" conaffinity="1"',
         ),
         # The cylinder's only partner is a geom of its own body.
-        _xml("cylinder", None, body='<geom name="b2" type="box" size="0.1 0.1 0.1"/>'),
+        slider_xml("cylinder", None, body='<geom name="b2" type="box" size="0.1 0.1 0.1"/>'),
         # No partner at all (the old rule refused this).
-        _xml("cylinder"),
+        slider_xml("cylinder"),
         # Pairs MJX supports: cylinder and ellipsoid on a plane, cylinder on a sphere.
-        _xml("cylinder", "plane"),
-        _xml("ellipsoid", "plane"),
-        _xml("cylinder", "sphere"),
+        slider_xml("cylinder", "plane"),
+        slider_xml("ellipsoid", "plane"),
+        slider_xml("cylinder", "sphere"),
         # A cylinder excluded from colliding with the world body.
-        _xml("cylinder", "box", extra='<contact><exclude body1="world" body2="block"/></contact>'),
+        slider_xml(
+            "cylinder", "box", extra='<contact><exclude body1="world" body2="block"/></contact>'
+        ),
     ],
     ids=[
         "contact-disabled",
@@ -153,7 +146,7 @@ def test_run_episode_names_a_bad_x0(slider):
 def test_geometry_that_cannot_collide_unsupported_is_accepted(xml):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning either
-        task = into_jax.make_task(xml, **_kwargs())
+        task = into_jax.make_task(xml, **slider_kwargs())
     assert task.nx == 2
     # The task's own step traces (MJX accepted the model).
     assert jax.eval_shape(task.step, task.x0, jnp.zeros(1)).shape == (2,)
@@ -162,11 +155,11 @@ def test_geometry_that_cannot_collide_unsupported_is_accepted(xml):
 @pytest.mark.parametrize(
     "xml, geom",
     [
-        (_xml("cylinder", "box"), "block (mjGEOM_CYLINDER) with floor (mjGEOM_BOX)"),
-        (_xml("ellipsoid", "box"), "block (mjGEOM_ELLIPSOID) with floor (mjGEOM_BOX)"),
+        (slider_xml("cylinder", "box"), "block (mjGEOM_CYLINDER) with floor (mjGEOM_BOX)"),
+        (slider_xml("ellipsoid", "box"), "block (mjGEOM_ELLIPSOID) with floor (mjGEOM_BOX)"),
         # Bits match in one direction only: contype of one & conaffinity of the other.
         (
-            _xml(
+            slider_xml(
                 "cylinder",
                 "box",
                 bits='contype="2" conaffinity="0"',
@@ -176,7 +169,7 @@ def test_geometry_that_cannot_collide_unsupported_is_accepted(xml):
         ),
         # An explicit <pair> collides even without matching bits.
         (
-            _xml(
+            slider_xml(
                 "cylinder",
                 "box",
                 bits='contype="0" conaffinity="0"',
@@ -190,11 +183,11 @@ def test_geometry_that_cannot_collide_unsupported_is_accepted(xml):
 )
 def test_geometry_that_collides_unsupported_is_refused(xml, geom):
     with pytest.raises(ValueError, match="^mjcf: geoms that can collide but MJX cannot") as e:
-        into_jax.make_task(xml, **_kwargs())
+        into_jax.make_task(xml, **slider_kwargs())
     assert geom in str(e.value)
 
 
-# -- values checked, not converted; success and failure alike (issue 27) ----------------------
+# -- values checked, not converted; success and failure alike ------------------------------
 @pytest.mark.parametrize(
     "over, error, match",
     [
@@ -212,7 +205,7 @@ def test_geometry_that_collides_unsupported_is_refused(xml, geom):
 )
 def test_bad_vectors_are_named(over, error, match):
     with pytest.raises(error, match=match):
-        into_jax.make_task(_xml(), **_kwargs(**over))
+        into_jax.make_task(slider_xml(), **slider_kwargs(**over))
 
 
 def _py_and(x, *features):
@@ -233,4 +226,4 @@ def _py_and(x, *features):
 )
 def test_success_and_failure_are_checked_alike(name, fn, error, match):
     with pytest.raises(error, match=f"^{name}: {match}"):
-        into_jax.make_task(_xml(), **_kwargs(**{name: fn}))
+        into_jax.make_task(slider_xml(), **slider_kwargs(**{name: fn}))

@@ -1,8 +1,11 @@
-"""The authors' task instances (geometry, in C MuJoCo) and the cost sets (no MJX compile).
+"""The bundled tasks (``into_jax.tasks``): the authors' instances (geometry, in C MuJoCo),
+the cost sets, the settings a task registers when it is built, and the controllers on
+every contact task.
 
 Geometry checks run C MuJoCo (float64, milliseconds). Cost checks call the task's
 cost functions on fixed states; building a task traces its functions once with
-``jax.eval_shape`` (no XLA compile of a rollout).
+``jax.eval_shape`` (no XLA compile of a rollout). The controllers' steps compile (one
+pair in the default tier).
 """
 
 import subprocess
@@ -13,7 +16,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from fast_compile import fast_jit
 
+import into_jax
 from into_jax import tasks
 from into_jax.tasks import finger_spinner, obstacle_avoidance, push_object, settings
 
@@ -317,3 +322,32 @@ def test_importing_registers_nothing_and_building_a_task_registers_its_rows():
 # InTO (iLQG + the KL sampler: the union of what the other three methods call) and
 # MPPI (the sampler without iLQG). `into-bench run --tasks all --methods all` covers
 # the rest.
+CONTACT_MATRIX = [(n, m) for n in tasks.names() if n != "cartpole" for m in ("into", "mppi")]
+
+# The default tier keeps one pair (InTO calls everything MPPI does); `-m slow` runs the rest.
+DEFAULT_TIER = (("finger_spinner", "into"),)
+
+
+@pytest.mark.parametrize(
+    "name, method",
+    [p if p in DEFAULT_TIER else pytest.param(*p, marks=pytest.mark.slow) for p in CONTACT_MATRIX],
+)
+def test_controllers_run_every_contact_task(name, method):
+    """A few jitted MPC steps: finite controls of the right shape (small settings)."""
+    task = tasks.get(name, horizon=5)
+    # K = 3: InTO's default counts two zero-noise candidates among its samples.
+    ctrl = into_jax.make_controller(method, task, num_samples=3)
+
+    @fast_jit
+    def step(state, x, key):
+        u, state, info = ctrl.step(state, x, key)
+        return u, state, info, task.step(x, u)
+
+    state, x = ctrl.init(), task.x0
+    for i in range(3):
+        u, state, info, x = step(state, x, jax.random.PRNGKey(i))
+        assert u.shape == (task.nu,) and state.U.shape == (5, task.nu)
+        assert bool(jnp.all(jnp.isfinite(u))) and bool(jnp.all(jnp.isfinite(x)))
+        assert bool(jnp.all(u >= task.u_lower)) and bool(jnp.all(u <= task.u_upper))
+        assert bool(jnp.all(jnp.isfinite(info.weights))) and float(info.ess) >= 1.0
+    assert step._cache_size() == 1

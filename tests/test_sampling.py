@@ -1,4 +1,5 @@
-"""Hyperparameters as traced inputs, the zero-noise candidates, and the weight diagnostics.
+"""The sampler core (``into_jax.sampling``): hyperparameters as traced inputs, the
+zero-noise candidates, the merged rollouts and the traced ``covariance``.
 
 One cheap point-mass task (linear dynamics, no contacts) and a horizon of 6, so the
 few programs compiled here stay small.
@@ -12,7 +13,6 @@ from fast_compile import fast_jit
 from linear_models import point_mass_goal_task
 
 import into_jax
-from into_jax import sampler, weights
 from into_jax.controller import PlanState
 from into_jax.into import into
 from into_jax.rollout import rollout
@@ -147,46 +147,6 @@ def test_candidates_bound_the_plan_cost_under_bad_noise(task):
     assert np.all(np.asarray(costs[:, 2:]).min(axis=1) > best_candidate)
 
 
-def test_diagnostics_in_closed_form():
-    S = jnp.array([1.0, 3.0, 2.0])
-    prior = jnp.array([0.0, 10.0, -1.0])
-    lam = jnp.asarray(0.5)
-    w, _ = weights.normalize(-S / lam + prior)
-    d = sampler.diagnose(S, prior, lam, w)
-    # log w = (-2, 4, -5): the prior makes sample 1 win though sample 0 is cheapest.
-    assert not bool(d.greedy)
-    np.testing.assert_allclose(d.cost_range, (3.0 - 1.0) / 0.5, rtol=1e-6)
-    np.testing.assert_allclose(d.prior_range, 11.0, rtol=1e-6)
-    np.testing.assert_allclose(d.max_weight, 1 / (1 + np.exp(-6) + np.exp(-9)), rtol=1e-6)
-    # A cold temperature makes the cheapest win: greedy.
-    w2, _ = weights.normalize(-S / 1e-3 + prior)
-    assert bool(sampler.diagnose(S, prior, jnp.asarray(1e-3), w2).greedy)
-    # Non-finite samples are left out of the spreads.
-    S3 = jnp.array([1.0, jnp.inf, 2.0])
-    w3, _ = weights.normalize(-S3 / lam + prior)
-    np.testing.assert_allclose(sampler.diagnose(S3, prior, lam, w3).cost_range, 2.0, rtol=1e-6)
-
-
-def test_episode_records_the_diagnostics(task):
-    controller = into(task, **BASE)
-    r = fast_jit(lambda key: into_jax.run_episode(task, controller, X, key, num_steps=4))(
-        jax.random.PRNGKey(0)
-    )
-    d = r.diagnostics
-    assert d.greedy.shape == (4,) and d.ess.shape == (4,)
-    n = int(r.steps)
-    assert np.all(np.isfinite(d.ess[:n])) and np.all(d.ess[:n] >= 1.0 - 1e-5)
-    assert np.all(np.isfinite(d.cost_range[:n])) and np.all(d.prior_range[:n] >= 0)
-    # iLQG reports no weights: NaN rows.
-    ilqg = into_jax.make_controller("ilqg", task)
-    r2 = fast_jit(lambda key: into_jax.run_episode(task, ilqg, X, key, num_steps=2))(
-        jax.random.PRNGKey(0)
-    )
-    assert np.all(np.isnan(r2.diagnostics.ess)) and not np.any(r2.diagnostics.greedy)
-    # iLQG's plan is its own rollout: the second step reuses it as its nominal.
-    assert int(r2.nominal_reused_steps) == 1
-
-
 @pytest.mark.parametrize("candidates", [False, True, "traced"])
 def test_merged_rollouts_give_the_same_step(task, candidates):
     """Samples rolled out in iLQG's line-search batch (and the candidates taken from
@@ -223,3 +183,26 @@ def test_merged_rollouts_give_the_same_step(task, candidates):
     np.testing.assert_allclose(merged.weights, separate.weights, rtol=1e-4, atol=1e-7)
     np.testing.assert_allclose(merged.plan, separate.plan, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(merged.ilqg.U, separate.ilqg.U, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow  # three compiles, about a minute: keeps CI's default tier under 15 min
+def test_traced_covariance_equals_the_static_one():
+    task = point_mass_goal_task(T, GOAL)
+    key = jax.random.PRNGKey(7)
+
+    def explain(covariance):
+        c = into(task, num_samples=8, lambda_=2.0, beta=0.5, k=0.7, covariance=covariance)
+        return c.explain(PlanState(U0), X, key)
+
+    static = fast_jit(lambda: [explain(c) for c in ("quu", "schur")])()
+    traced = fast_jit(jax.vmap(explain))(jnp.asarray([False, True]))
+    # The two forms differ here (else the test would not tell them apart).
+    assert not np.allclose(static[0].hessian_c, static[1].hessian_c, rtol=1e-3)
+    for i in range(2):
+        s, t = static[i], jax.tree.map(lambda a, i=i: a[i], traced)
+        np.testing.assert_allclose(t.hessian_c, s.hessian_c, rtol=1e-6, atol=1e-7)
+        assert bool(t.ilqg_valid) == bool(s.ilqg_valid)
+        np.testing.assert_allclose(t.weights, s.weights, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(t.plan, s.plan, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="covariance"):
+        into(task, num_samples=8, lambda_=2.0, beta=0.5, covariance="bogus")
