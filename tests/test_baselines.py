@@ -112,7 +112,7 @@ def test_new_methods_step_on_a_contact_task():
     """ps, cem, gradshoot: two jitted MPC steps on the finger spinner (small settings).
 
     into-adaptive is traced only (its iLQG compile on a contact task is the costly
-    one, and the InTO machinery is compiled on every task by test_task_api)."""
+    one, and the InTO machinery is compiled on every task by test_tasks)."""
     task = tasks.get("finger_spinner", horizon=4)
     small = {
         "ps": dict(num_samples=2),

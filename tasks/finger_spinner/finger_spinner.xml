@@ -6,7 +6,7 @@
      (-0.2, 0, -0.4): straight below the base, 0.39 m away. The fingertip capsule's far
      end is 0.18 + 0.161 + 0.03 = 0.371 m from the base and the spinner's ends reach
      0.13 m from its hinge, so the fingertip reaches the spinner (tests/
-     test_task_instances.py checks it with C MuJoCo).
+     test_tasks.py checks it with C MuJoCo).
      Joint reference (the authors'): the proximal joint has ref = -90 degrees
      (-pi/2 here, compiler angle="radian"), so q = 0 is the model frame rotated by
      +90 degrees about -y: at q = (0, 0) the finger points along +x; the start

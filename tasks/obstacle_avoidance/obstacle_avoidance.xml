@@ -15,7 +15,7 @@
      first joint, the same kinematics without the body rotation. The direction of the
      first link is phi1 = pi/2 - (q1 - ref) = pi/2 - 90 - q1 = -0.4646 - q1 (mod 2 pi):
      at q = 0 the arm points 26.6 degrees below +x, and growing q1 turns it clockwise
-     (seen from +z); phi2 = phi1 - q2, phi3 = phi2 - q3 (tests/test_task_instances.py
+     (seen from +z); phi2 = phi1 - q2, phi3 = phi2 - q3 (tests/test_tasks.py
      checks the closed form against C MuJoCo). At the goal q1 = 9.72 the straight arm
      points at 136.2 degrees, towards the authors' target marker at (-0.350, 0.381)
      (132.6 degrees). Reading ref as -pi/2 would point q = 0 along +x and the goal at
