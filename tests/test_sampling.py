@@ -1,4 +1,5 @@
-"""Hyperparameters as traced inputs, the zero-noise candidates, and the weight diagnostics.
+"""The sampler core (``into_jax.sampling``): hyperparameters as traced inputs, the
+zero-noise candidates, the merged rollouts and the traced ``covariance``.
 
 One cheap point-mass task (linear dynamics, no contacts) and a horizon of 6, so the
 few programs compiled here stay small.
@@ -12,8 +13,8 @@ from fast_compile import fast_jit
 from linear_models import point_mass_goal_task
 
 import into_jax
-from into_jax import sampler
 from into_jax.controller import PlanState
+from into_jax.into import into
 from into_jax.rollout import rollout
 
 T = 6
@@ -58,7 +59,7 @@ TRACES = {"n": 0}
 def traced_step(task):
     def step(hp, x, U, key):
         TRACES["n"] += 1  # runs once per trace, not per call
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **hp)
+        controller = into(task, num_samples=BASE["num_samples"], **hp)
         return controller.step(PlanState(U), x, key)
 
     return fast_jit(step)
@@ -76,7 +77,7 @@ def test_traced_hyperparameters_equal_constant_ones(task, swept):
     _, out = swept
     key = jax.random.PRNGKey(3)
     for i in range(3):
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **_row(i))
+        controller = into(task, num_samples=BASE["num_samples"], **_row(i))
         u, state, info = fast_jit(controller.step)(PlanState(U0), X, key)
         u_t, state_t, info_t = out[i]
         np.testing.assert_allclose(u_t, u, rtol=1e-5, atol=1e-6)
@@ -97,7 +98,7 @@ def test_a_sweep_in_one_program_equals_separate_runs(task, swept):
     key = jax.random.PRNGKey(3)
 
     def step(hp):
-        controller = into_jax.into(task, num_samples=BASE["num_samples"], **hp)
+        controller = into(task, num_samples=BASE["num_samples"], **hp)
         return controller.step(PlanState(U0), X, key)
 
     u, state, info = fast_jit(jax.vmap(step))(SWEEP)
@@ -109,16 +110,16 @@ def test_a_sweep_in_one_program_equals_separate_runs(task, swept):
 
 def test_concrete_hyperparameters_are_still_checked(task):
     with pytest.raises(ValueError, match="lambda_"):
-        into_jax.into(task, num_samples=4, lambda_=-1.0, beta=1.0)
+        into(task, num_samples=4, lambda_=-1.0, beta=1.0)
     with pytest.raises(ValueError, match="k: must be in"):
-        into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, k=1.5)
+        into(task, num_samples=4, lambda_=1.0, beta=1.0, k=1.5)
     with pytest.raises(ValueError, match="num_samples: with candidates=True"):
-        into_jax.into(task, num_samples=2, lambda_=1.0, beta=1.0, candidates=True)
+        into(task, num_samples=2, lambda_=1.0, beta=1.0, candidates=True)
     with pytest.raises(TypeError, match="candidates"):
-        into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, candidates="yes")
+        into(task, num_samples=4, lambda_=1.0, beta=1.0, candidates="yes")
     with pytest.raises(ValueError, match="traced noise_sigma must be a scalar"):
         jax.jit(
-            lambda s: into_jax.into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s).step(
+            lambda s: into(task, num_samples=4, lambda_=1.0, beta=1.0, noise_sigma=s).step(
                 PlanState(U0), X, jax.random.PRNGKey(0)
             )[0]
         )(jnp.ones(2))
@@ -127,7 +128,7 @@ def test_concrete_hyperparameters_are_still_checked(task):
 def test_candidates_bound_the_plan_cost_under_bad_noise(task):
     """With huge noise and a cold temperature the plan is never worse on S than the
     cheaper of the previous plan and u_iLQG (the candidates), for every seed."""
-    controller = into_jax.into(
+    controller = into(
         task, num_samples=4, lambda_=1e-4, beta=1.0, k=1.0, noise_sigma=25.0, candidates=True
     )
 
@@ -146,46 +147,6 @@ def test_candidates_bound_the_plan_cost_under_bad_noise(task):
     assert np.all(np.asarray(costs[:, 2:]).min(axis=1) > best_candidate)
 
 
-def test_diagnostics_in_closed_form():
-    S = jnp.array([1.0, 3.0, 2.0])
-    prior = jnp.array([0.0, 10.0, -1.0])
-    lam = jnp.asarray(0.5)
-    w, _ = sampler.normalize(-S / lam + prior)
-    d = sampler.diagnose(S, prior, lam, w)
-    # log w = (-2, 4, -5): the prior makes sample 1 win though sample 0 is cheapest.
-    assert not bool(d.greedy)
-    np.testing.assert_allclose(d.cost_range, (3.0 - 1.0) / 0.5, rtol=1e-6)
-    np.testing.assert_allclose(d.prior_range, 11.0, rtol=1e-6)
-    np.testing.assert_allclose(d.max_weight, 1 / (1 + np.exp(-6) + np.exp(-9)), rtol=1e-6)
-    # A cold temperature makes the cheapest win: greedy.
-    w2, _ = sampler.normalize(-S / 1e-3 + prior)
-    assert bool(sampler.diagnose(S, prior, jnp.asarray(1e-3), w2).greedy)
-    # Non-finite samples are left out of the spreads.
-    S3 = jnp.array([1.0, jnp.inf, 2.0])
-    w3, _ = sampler.normalize(-S3 / lam + prior)
-    np.testing.assert_allclose(sampler.diagnose(S3, prior, lam, w3).cost_range, 2.0, rtol=1e-6)
-
-
-def test_episode_records_the_diagnostics(task):
-    controller = into_jax.into(task, **BASE)
-    r = fast_jit(lambda key: into_jax.run_episode(task, controller, X, key, num_steps=4))(
-        jax.random.PRNGKey(0)
-    )
-    d = r.diagnostics
-    assert d.greedy.shape == (4,) and d.ess.shape == (4,)
-    n = int(r.steps)
-    assert np.all(np.isfinite(d.ess[:n])) and np.all(d.ess[:n] >= 1.0 - 1e-5)
-    assert np.all(np.isfinite(d.cost_range[:n])) and np.all(d.prior_range[:n] >= 0)
-    # iLQG reports no weights: NaN rows.
-    ilqg = into_jax.make_controller("ilqg", task)
-    r2 = fast_jit(lambda key: into_jax.run_episode(task, ilqg, X, key, num_steps=2))(
-        jax.random.PRNGKey(0)
-    )
-    assert np.all(np.isnan(r2.diagnostics.ess)) and not np.any(r2.diagnostics.greedy)
-    # iLQG's plan is its own rollout: the second step reuses it as its nominal.
-    assert int(r2.nominal_reused_steps) == 1
-
-
 @pytest.mark.parametrize("candidates", [False, True, "traced"])
 def test_merged_rollouts_give_the_same_step(task, candidates):
     """Samples rolled out in iLQG's line-search batch (and the candidates taken from
@@ -195,7 +156,7 @@ def test_merged_rollouts_give_the_same_step(task, candidates):
     def both(flag):
         out = []
         for merge in (True, False):
-            c = into_jax.sampler_controller(
+            c = into_jax.sampling.sampler_controller(
                 task,
                 num_samples=BASE["num_samples"],
                 lambda_=BASE["lambda_"],
@@ -222,3 +183,26 @@ def test_merged_rollouts_give_the_same_step(task, candidates):
     np.testing.assert_allclose(merged.weights, separate.weights, rtol=1e-4, atol=1e-7)
     np.testing.assert_allclose(merged.plan, separate.plan, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(merged.ilqg.U, separate.ilqg.U, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow  # three compiles, about a minute: keeps CI's default tier under 15 min
+def test_traced_covariance_equals_the_static_one():
+    task = point_mass_goal_task(T, GOAL)
+    key = jax.random.PRNGKey(7)
+
+    def explain(covariance):
+        c = into(task, num_samples=8, lambda_=2.0, beta=0.5, k=0.7, covariance=covariance)
+        return c.explain(PlanState(U0), X, key)
+
+    static = fast_jit(lambda: [explain(c) for c in ("quu", "schur")])()
+    traced = fast_jit(jax.vmap(explain))(jnp.asarray([False, True]))
+    # The two forms differ here (else the test would not tell them apart).
+    assert not np.allclose(static[0].hessian_c, static[1].hessian_c, rtol=1e-3)
+    for i in range(2):
+        s, t = static[i], jax.tree.map(lambda a, i=i: a[i], traced)
+        np.testing.assert_allclose(t.hessian_c, s.hessian_c, rtol=1e-6, atol=1e-7)
+        assert bool(t.ilqg_valid) == bool(s.ilqg_valid)
+        np.testing.assert_allclose(t.weights, s.weights, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(t.plan, s.plan, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="covariance"):
+        into(task, num_samples=8, lambda_=2.0, beta=0.5, covariance="bogus")
