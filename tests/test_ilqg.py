@@ -281,7 +281,7 @@ def test_task_problem_is_the_task_functions_cached_per_task():
 
 @pytest.fixture(scope="module")
 def cartpole_solve():
-    import tasks
+    from into_jax import tasks
 
     task = tasks.get("cartpole", horizon=30)
     params = ilqg.make_params(iterations=5)
