@@ -375,10 +375,17 @@ def method_defaults(method: str) -> dict[str, Any]:
 
 def effective_hyperparameters(method: str, task, overrides: dict) -> dict[str, Any]:
     """``methods.hyperparameters`` (the task's defaults and the overrides), filled in
-    with :func:`method_defaults`: every setting the controller runs with."""
+    with :func:`method_defaults`: every setting the controller runs with, less the
+    :data:`ADDED_LATER` settings at their defaults that no override names (a preset's
+    paper value of a later setting, e.g. ``into[paper]``'s ``proposal_share = 0``, is
+    not recorded either)."""
     from into_jax import methods
 
-    return {**method_defaults(method), **methods.hyperparameters(method, task, **overrides)}
+    eff = {**method_defaults(method), **methods.hyperparameters(method, task, **overrides)}
+    for key, default in ADDED_LATER.items():
+        if key in eff and key not in overrides and eff[key] == default:
+            del eff[key]
+    return eff
 
 
 def pair_settings(pair: Pair, task, seeds: Sequence[int]) -> dict[str, Any]:

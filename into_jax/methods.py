@@ -162,8 +162,15 @@ PAPER_VALUES: dict[str, dict[str, Any]] = {}
 PRESETS: tuple[str, ...] = ("paper", "recommended")
 DEFAULT_PRESET: dict[str, str] = {}
 
+# The recommended InTO (chosen on the tuning seeds 100-119; docs/FIDELITY.md, "Choosing
+# the recommended InTO"): the zero-noise candidates, and half of the noisy samples drawn
+# from iLQG's distribution N(u_iLQG, beta Quu^-1) with mixture-corrected weights.
 register_method(
-    "into", into, paper=True, recommended={"candidates": True}, paper_values={"candidates": False}
+    "into",
+    into,
+    paper=True,
+    recommended={"candidates": True, "proposal_share": 0.5},
+    paper_values={"candidates": False, "proposal_share": 0.0},
 )
 register_method("mppi", mppi, paper=True)
 register_method("naive", naive, paper=True)

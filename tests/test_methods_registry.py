@@ -232,6 +232,7 @@ def test_into_paper_preset_is_the_papers_settings_exactly():
         assert methods.hyperparameters("into", task, preset="paper") == {
             **expected,
             "candidates": False,
+            "proposal_share": 0.0,
         }
         # Overrides win over the preset; the recommended preset adds only its overlay.
         assert methods.hyperparameters("into", task, preset="paper", k=0.5)["k"] == 0.5

@@ -135,9 +135,11 @@ def test_long_labels_get_short_part_names(tmp_path):
 def test_committed_full_tables_keep_their_settings(folder):
     # A setting added later (spec.ADDED_LATER, e.g. iLQG's line_search) must not change
     # what the committed folders recorded, or `--resume` on them would redo every pair.
-    # They were made with iLQG's jacfwd linearisation, the default then: with it named,
-    # today's settings are theirs; with today's default ("implicit") the methods that
-    # run iLQG differ in that one key, so `--resume` reruns them (their results change).
+    # Two defaults have changed since they were made: iLQG's linearisation (jacfwd
+    # then, "implicit" now) and the recommended InTO (the candidates then; now also the
+    # mixture proposal, proposal_share 0.5). With those named as they were, today's
+    # settings are theirs; with today's defaults the pairs they concern differ in those
+    # keys, so `--resume` reruns them (their results change).
     from into_jax import methods, tasks
 
     root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
@@ -150,12 +152,16 @@ def test_committed_full_tables_keep_their_settings(folder):
         if config not in built:
             built[config] = tasks.get(s["task"], **s.get("task_overrides", {}))
         task = built[config]
-        runs_ilqg = "derivatives" in methods.valid_keys(s["method"])
-        then = {"derivatives": "jacfwd"} if runs_ilqg else {}
+        valid = methods.valid_keys(s["method"])
+        then = {k: v for k, v in THEN.items() if k in valid and k not in s["overrides"]}
         eff = spec.effective_hyperparameters(s["method"], task, {**then, **s["overrides"]})
-        if runs_ilqg and "derivatives" not in s["overrides"]:
-            del eff["derivatives"]  # the default then, so not recorded
+        for k in then:  # named here, but the defaults then, so not recorded
+            eff.pop(k, None)
         assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
         now = spec.effective_hyperparameters(s["method"], task, s["overrides"])
-        if runs_ilqg and s["method"] != "ps":
+        if "derivatives" in then and s["method"] != "ps":
             assert now.get("derivatives") == "implicit", key
+
+
+# The defaults of two settings when the committed full tables were made.
+THEN = {"derivatives": "jacfwd", "proposal_share": 0.0}
