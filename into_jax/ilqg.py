@@ -39,7 +39,7 @@ import numpy as np
 
 from into_jax import derivatives as derivatives_lib
 from into_jax import lqr
-from into_jax.checks import check_choice, check_int, check_positive
+from into_jax.checks import check_choice, check_int, check_number, check_numbers, check_positive
 from into_jax.controller import Controller, PlanState, Prediction, make_init, shift_plan
 from into_jax.problem import Problem, as_problem
 from into_jax.rollout import (
@@ -163,17 +163,19 @@ def make_params(
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
-    for name, v in (("mu_init", mu_init), ("mu_min", mu_min)):
-        if not float(v) >= 0:
+    # Numbers are checked, never converted: a string is a TypeError naming the key.
+    for name, v in (("mu_init", mu_init), ("mu_min", mu_min), ("tol", tol)):
+        if not check_number(name, v, "a number >= 0") >= 0:
             raise ValueError(f"{name}: must be >= 0, got {v!r}")
     check_positive("mu_max", mu_max)
-    if not float(mu_factor) > 1:
+    if not check_number("mu_factor", mu_factor, "a number > 1") > 1:
         raise ValueError(f"mu_factor: must be > 1, got {mu_factor!r}")
-    alphas = tuple(float(a) for a in np.atleast_1d(alphas))
+    z_min = check_number("z_min", z_min, "a finite number")
+    if not np.isfinite(z_min):
+        raise ValueError(f"z_min: must be finite, got {z_min!r}")
+    alphas = tuple(float(a) for a in check_numbers("alphas", np.atleast_1d(alphas)).ravel())
     if not alphas or any(not (0 < a <= 1) for a in alphas):
         raise ValueError(f"alphas: must be a non-empty sequence of steps in (0, 1], got {alphas}")
-    if not float(tol) >= 0:
-        raise ValueError(f"tol: must be >= 0, got {tol!r}")
     check_choice("line_search", line_search, LINE_SEARCHES)
     check_choice("derivatives", derivatives, derivatives_lib.METHODS)
     check_positive("fd_eps", fd_eps)

@@ -363,7 +363,19 @@ def run_episodes(
 
 
 def seed_inputs(task: Task, seeds: Any) -> tuple[jax.Array, jax.Array]:
-    """Per-seed initial states and sampler keys: ``([S, nx], [S, 2])``."""
-    keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, jnp.uint32))
+    """Per-seed initial states and sampler keys: ``([S, nx], [S, 2])``.
+
+    Raises:
+      ValueError: a seed outside ``[0, 2**32)`` (the PRNG's key range), or no seed.
+      TypeError: seeds that are not integers.
+    """
+    arr = np.atleast_1d(np.asarray(seeds))
+    if arr.size == 0:
+        raise ValueError("seeds: expected at least one seed")
+    if arr.dtype.kind not in "iu":
+        raise TypeError(f"seeds: expected integers, got {seeds!r:.120}")
+    if arr.min() < 0 or arr.max() >= 2**32:
+        raise ValueError(f"seeds: must be in [0, 2**32), got {seeds!r:.120}")
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(arr.astype(np.uint32)))
     init_keys, run_keys = jax.vmap(jax.random.split, out_axes=1)(keys)
     return jax.vmap(task.initial_state)(init_keys), run_keys

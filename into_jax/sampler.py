@@ -55,6 +55,7 @@ from into_jax.checks import (
     check_choice,
     check_ess_target,
     check_int,
+    check_numbers,
     check_positive,
     is_traced,
 )
@@ -103,10 +104,7 @@ def make_noise(noise_sigma: Any, nu: int) -> Noise:
             )
         eye = jnp.eye(nu, dtype=jnp.float32)
         return Noise(sigma=s * eye, chol=jnp.sqrt(s) * eye, precision=eye / s)
-    try:
-        s = np.asarray(noise_sigma, np.float64)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"noise_sigma: expected a number or an array, got {noise_sigma!r}") from err
+    s = check_numbers("noise_sigma", noise_sigma, "a number or an array of numbers")
     if s.ndim == 0:
         s = s * np.eye(nu)
     elif s.shape == (nu,):

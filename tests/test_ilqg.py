@@ -379,3 +379,13 @@ def test_line_search_and_derivatives_validation():
         ilqg.make_params(derivatives="fd")
     with pytest.raises(ValueError, match="fd_eps"):
         ilqg.make_params(derivatives="central", fd_eps=0.0)
+
+
+@pytest.mark.parametrize("key", ["mu_init", "mu_min", "mu_max", "mu_factor", "tol", "z_min"])
+def test_make_params_checks_numbers_without_converting_strings(key):
+    with pytest.raises(TypeError, match=key):
+        ilqg.make_params(**{key: "2.0"})
+    with pytest.raises(ValueError, match="z_min"):
+        ilqg.make_params(z_min=float("nan"))
+    with pytest.raises(TypeError, match="alphas"):
+        ilqg.make_params(alphas=["1.0"])

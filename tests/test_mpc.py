@@ -145,3 +145,15 @@ def test_episode_records_the_diagnostics(point_mass):
     assert np.all(np.isnan(r2.diagnostics.ess)) and not np.any(r2.diagnostics.greedy)
     # iLQG's plan is its own rollout: the second step reuses it as its nominal.
     assert int(r2.nominal_reused_steps) == 1
+
+
+def test_seed_inputs_refuses_seeds_outside_the_key_range():
+    task = point_mass_goal_task(4, [0.1, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"seeds: must be in \[0, 2\*\*32\)"):
+        mpc.seed_inputs(task, [0, 2**32])
+    with pytest.raises(ValueError, match="seeds"):
+        mpc.seed_inputs(task, [-1])
+    with pytest.raises(TypeError, match="seeds"):
+        mpc.seed_inputs(task, [0.5])
+    x0s, keys = mpc.seed_inputs(task, [0, 2**32 - 1])
+    assert x0s.shape == (2, task.nx) and keys.shape == (2, 2)

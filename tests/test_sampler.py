@@ -473,3 +473,10 @@ def test_diagnostics_in_closed_form():
     S3 = jnp.array([1.0, jnp.inf, 2.0])
     w3, _ = weights.normalize(-S3 / lam + prior)
     np.testing.assert_allclose(sampler.diagnose(S3, prior, lam, w3).cost_range, 2.0, rtol=1e-6)
+
+
+def test_make_noise_refuses_strings():
+    with pytest.raises(TypeError, match="noise_sigma"):
+        sampler.make_noise("0.1", 2)
+    with pytest.raises(TypeError, match="noise_sigma"):
+        sampler.make_noise(["0.1", "0.2"], 2)
