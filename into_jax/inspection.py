@@ -82,9 +82,12 @@ def reweight(
 ) -> Reweighted:
     """The importance weights of ``samples.V`` for another ``lambda_``, ``k`` or ``beta``.
 
-    The samples, their costs, the sampling mean and iLQG's solution stay those of
-    the step; only :func:`into_jax.sampler.log_weights` is recomputed. ``None`` keeps
-    the step's value. ``k > 0`` needs iLQG (``samples.ilqg``) with a valid Hessian.
+    The samples, their costs, the sampling mean, the proposal they were drawn from
+    (``samples.proposal`` and ``samples.share``: a changed ``beta`` moves the target
+    ``C``, not the distribution the samples came from) and iLQG's solution stay those
+    of the step; only :func:`into_jax.sampler.log_weights` is recomputed, with the raw
+    temperature. ``None`` keeps the step's value. ``k > 0`` needs iLQG
+    (``samples.ilqg``) with a valid Hessian.
     """
     lam = samples.lambda_ if lambda_ is None else jnp.asarray(lambda_, samples.V.dtype)
     kk = samples.k if k is None else jnp.asarray(k, samples.V.dtype)
@@ -96,7 +99,16 @@ def reweight(
     else:
         u_c, precision_c = samples.ilqg.U, samples.hessian_c / b
     logw = sampler.log_weights(
-        samples.costs, samples.V, samples.U_m, samples.noise_precision, lam, kk, u_c, precision_c
+        samples.costs,
+        samples.V,
+        samples.U_m,
+        samples.noise_precision,
+        lam,
+        kk,
+        u_c,
+        precision_c,
+        proposal=samples.proposal,
+        share=samples.share,
     )
     w, _ = weights.normalize(logw)
     return Reweighted(

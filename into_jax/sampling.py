@@ -129,6 +129,9 @@ class StepSamples(NamedTuple):
       info: the step's :class:`SamplerInfo`.
       prediction: the :class:`~into_jax.controller.Prediction` of ``plan`` for the next
         step (``None`` where the state carried none).
+      proposal, share: the mixture proposal the samples were drawn from,
+        ``(1-share) q + share C`` (:func:`~into_jax.sampler.mixture_correction`);
+        ``None`` and 0 where every noisy sample came from ``q``.
     """
 
     x: jax.Array
@@ -153,6 +156,8 @@ class StepSamples(NamedTuple):
     beta: jax.Array
     info: SamplerInfo
     prediction: Any = None
+    proposal: sampler.ILQGProposal | None = None
+    share: Any = 0.0
 
 
 def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
@@ -846,6 +851,8 @@ def sampler_controller(
             beta=jnp.asarray(beta_eff, dtype),
             info=info,
             prediction=prediction,
+            proposal=draw.proposal,
+            share=jnp.asarray(draw.share, dtype),
         )
 
     def step(state: PlanState, x: jax.Array, key: jax.Array):

@@ -201,6 +201,7 @@ def test_ablation_variants_form_one_group():
         "lambda_",
         "num_active",
         "plan_from_ilqg",
+        "proposal_share",  # the recommended into's mixture, 0 for the others
         "use_ilqg",
     )
     # Pairs that differ in nothing traceable run alone (nothing to vmap over).

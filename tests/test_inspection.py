@@ -65,8 +65,20 @@ def test_reweight_is_log_weights_of_the_same_samples(step_pair):
     lam = 50.0
     if method == "into":
         r = into_jax.reweight(s, lambda_=lam, k=0.3, beta=2.0)
+        # The recommended InTO draws half its noisy samples from C: the same
+        # mixture correction, at the beta the samples were drawn with.
+        assert s.proposal is not None and float(s.share) > 0
         ref = sampler.log_weights(
-            s.costs, s.V, s.U_m, s.noise_precision, lam, 0.3, s.ilqg.U, s.hessian_c / 2.0
+            s.costs,
+            s.V,
+            s.U_m,
+            s.noise_precision,
+            lam,
+            0.3,
+            s.ilqg.U,
+            s.hessian_c / 2.0,
+            proposal=s.proposal,
+            share=s.share,
         )
     else:
         r = into_jax.reweight(s, lambda_=lam)
@@ -76,8 +88,12 @@ def test_reweight_is_log_weights_of_the_same_samples(step_pair):
     w_ref = np.exp(ref - ref.max())
     np.testing.assert_allclose(r.weights, w_ref / w_ref.sum(), rtol=1e-4, atol=1e-7)
     np.testing.assert_allclose(r.ess, 1.0 / np.sum(np.asarray(r.weights) ** 2), rtol=1e-5)
-    # A hotter temperature spreads the weight: the ESS does not drop.
-    assert float(into_jax.reweight(s, lambda_=1e6).ess) >= float(s.ess) - 1e-4
+    # At a temperature far above the cost spread only the Gaussian terms are left:
+    # the weights of the same samples with equal costs.
+    hot = into_jax.reweight(s, lambda_=1e9)
+    flat = into_jax.reweight(s._replace(costs=jnp.zeros_like(s.costs)), lambda_=lam)
+    np.testing.assert_allclose(hot.weights, flat.weights, rtol=1e-4, atol=1e-7)
+    assert not np.allclose(hot.weights, r.weights, atol=1e-3)  # the costs mattered at lam
 
 
 def test_inspect_step_rejects_methods_without_samples(task):

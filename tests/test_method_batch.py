@@ -29,7 +29,11 @@ GOAL = jnp.array([0.5, -0.3, 0.0, 0.0])
 
 # (label, method, hyperparameters); sample counts differ on purpose (padding).
 VARIANTS = [
-    ("into", "into", dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True)),
+    (
+        "into[proposal_share=0]",
+        "into",
+        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0),
+    ),
     ("mppi", "mppi", dict(num_samples=8, lambda_=1.0)),
     ("ilqg", "ilqg", dict()),
     ("ps[use_ilqg]", "ps", dict(num_samples=5, use_ilqg=True)),
@@ -130,7 +134,11 @@ def test_four_methods_in_one_program_match_their_own_programs(task):
 
 # The options beyond the paper that change the weights or the proposal, traced.
 BLENDS = [
-    ("into", "into", dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True)),
+    (
+        "into[proposal_share=0]",
+        "into",
+        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0),
+    ),
     (
         "into[normalized,ratio]",
         "into",
