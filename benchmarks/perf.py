@@ -220,15 +220,15 @@ def ratio_values(rows: list[dict]) -> list[dict]:
                     f"{task}: sampler step / floor at K={K}, T={T}: {v:.2f}x",
                 )
         if what == "backward pass":
-            # The iLQG pieces' rollout: one trajectory at the same T (issue 13's
-            # GPU target is at most 0.25x).
+            # Against the iLQG pieces' rollout: one trajectory at the same T (on
+            # the GPU the pass should cost at most a quarter of it).
             f = by.get((task, "rollout", K, T))
             if f:
                 v = r["median_s"] / f["median_s"]
                 add(task, "backward pass/rollout", v, f"{task}: backward pass / rollout: {v:.2f}x")
         if what.startswith("mpc step: "):
-            # Issue 13's yardstick: one bare K-sample rollout of the same task (the
-            # floor sweep's "rollout + costs" row at the method's K; target <= 2.5x).
+            # The yardstick: one bare K-sample rollout of the same task (the floor
+            # sweep's "rollout + costs" row at the method's K; at most 2.5x wanted).
             f = by.get((task, "rollout + costs", K, T))
             if f and K > 0:
                 v = r["median_s"] / f["median_s"]

@@ -739,7 +739,7 @@ def sampler_controller(
     the first ``n`` of a draw of ``K`` are a draw of ``n`` (JAX's partitionable
     threefry), so a padded controller weighs the same samples as an unpadded one.
 
-    Beyond the paper (issue: weights that decide on every cost scale):
+    Beyond the paper:
 
     * ``temperature``: ``"raw"`` (the paper: ``-(S - min S)/lambda``) or
       ``"normalized"`` (``lambda_`` is then dimensionless: ``-(S - min S) /
