@@ -222,7 +222,7 @@ def comparisons_markdown(stats: dict, reference: str = "into") -> str:
     difference and the cost ratio with their 95 % bootstrap intervals, and a verdict."""
     head = ["Task", f"{reference} vs", "Episodes", "Success (pp) [95 %]", "Cost ratio [95 %]"]
     head += ["Verdict"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for task, label in _order(stats):
         ref = stats.get((task, reference))
         if ref is None or label == reference:
@@ -233,11 +233,10 @@ def comparisons_markdown(stats: dict, reference: str = "into") -> str:
         dlo, dhi = c["d_success_ci"]
         rlo, rhi = c["ratio_ci"]
         n = f"{c['n'][0]} / {c['n'][1]}" + (" paired" if c["paired"] else "")
-        lines.append(
-            f"| {_title(task)} | {label} | {n} | {c['d_success']:+.0f} [{dlo:+.0f}, {dhi:+.0f}] "
-            f"| {c['ratio']:.3g} [{rlo:.3g}, {rhi:.3g}] | {comparison_verdict(c)} |"
-        )
-    return "\n".join(lines) if len(lines) > 2 else ""
+        success = f"{c['d_success']:+.0f} [{dlo:+.0f}, {dhi:+.0f}]"
+        ratio = f"{c['ratio']:.3g} [{rlo:.3g}, {rhi:.3g}]"
+        rows.append([_title(task), label, n, success, ratio, comparison_verdict(c)])
+    return _markdown_table(head, rows) if rows else ""
 
 
 def decisions_markdown(stats: dict) -> str:
@@ -245,39 +244,35 @@ def decisions_markdown(stats: dict) -> str:
     episode's fraction or median): ESS, which kind of sample carried the largest
     weight, how often the KL/proposal terms moved the pick off ``argmin S``, their
     share of the log-weights' spread, and the ``beta`` used. Empty without such data."""
-    rows = [k for k in _order(stats) if stats[k]["decisions"].get("won_by_q_frac") is not None]
-    if not rows:
+    keys = [k for k in _order(stats) if stats[k]["decisions"].get("won_by_q_frac") is not None]
+    if not keys:
         return ""
     head = ["Task", "Method", "K", "ESS", "Won: previous", "Won: u_iLQG", "Won: q", "Won: C"]
     head += ["KL moved the pick", "KL share", "beta"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
 
     def f(v, fmt):
         return "" if v is None else format(v, fmt)
 
-    for key in rows:
+    for key in keys:
         s = stats[key]
         d = s["decisions"]
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    _title(s["task"]),
-                    s["label"],
-                    "" if s["num_samples"] is None else str(s["num_samples"]),
-                    f(d["ess_median"], ".3g"),
-                    f(d["won_by_previous_frac"], ".2f"),
-                    f(d["won_by_ilqg_frac"], ".2f"),
-                    f(d["won_by_q_frac"], ".2f"),
-                    f(d["won_by_c_frac"], ".2f"),
-                    f(d["pick_changed_frac"], ".2f"),
-                    f(d["kl_share_median"], ".2f"),
-                    f(d["beta_median"], ".3g"),
-                ]
-            )
-            + " |"
+        rows.append(
+            [
+                _title(s["task"]),
+                s["label"],
+                "" if s["num_samples"] is None else str(s["num_samples"]),
+                f(d["ess_median"], ".3g"),
+                f(d["won_by_previous_frac"], ".2f"),
+                f(d["won_by_ilqg_frac"], ".2f"),
+                f(d["won_by_q_frac"], ".2f"),
+                f(d["won_by_c_frac"], ".2f"),
+                f(d["pick_changed_frac"], ".2f"),
+                f(d["kl_share_median"], ".2f"),
+                f(d["beta_median"], ".3g"),
+            ]
         )
-    return "\n".join(lines)
+    return _markdown_table(head, rows)
 
 
 def paper_reference(task: str, label: str):
@@ -327,18 +322,25 @@ def _title(task: str) -> str:
     return TASK_TITLES.get(task, task)
 
 
-def _table_i(rows: list[str], methods: Sequence[str], cell) -> str:
+def _markdown_table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown table: the header ``head`` and one line per list of cells in ``rows``."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    return "\n".join(lines)
+
+
+def _table_i(tasks: list[str], methods: Sequence[str], cell) -> str:
     head = ["Environment"]
     for m in methods:
         t = METHOD_TITLES.get(m, m)
         head += [f"{t} cost", f"{t} % success", f"{t} time (s)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for task in rows:
+    rows = []
+    for task in tasks:
         cells = [_title(task)]
         for m in methods:
             cells += cell(task, m)
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append(cells)
+    return _markdown_table(head, rows)
 
 
 def ours_table_i(stats: dict) -> str:
@@ -387,7 +389,7 @@ def long_table(stats: dict) -> str:
         "Paper % success",
         "Paper time s",
     ]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for key in _order(stats):
         s = stats[key]
         ref = paper_reference(s["task"], s["label"])
@@ -402,25 +404,21 @@ def long_table(stats: dict) -> str:
         )
         step = s["median_step_time_s"]
         comp = s["compile_time_s"]
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    _title(s["task"]),
-                    s["label"],
-                    "" if s["num_samples"] is None else str(s["num_samples"]),
-                    _cost_cell(s),
-                    _success_cell(s),
-                    _time_cell(s),
-                    "" if step is None else f"{1e3 * step:.3g}",
-                    "" if comp is None else f"{comp:.3g}",
-                    str(s["guard_steps"]),
-                    *paper,
-                ]
-            )
-            + " |"
+        rows.append(
+            [
+                _title(s["task"]),
+                s["label"],
+                "" if s["num_samples"] is None else str(s["num_samples"]),
+                _cost_cell(s),
+                _success_cell(s),
+                _time_cell(s),
+                "" if step is None else f"{1e3 * step:.3g}",
+                "" if comp is None else f"{comp:.3g}",
+                str(s["guard_steps"]),
+                *paper,
+            ]
         )
-    return "\n".join(lines)
+    return _markdown_table(head, rows)
 
 
 def markdown_table(records: Iterable[dict]) -> str:
@@ -448,27 +446,23 @@ def quick_table(records: Iterable[dict]) -> str:
                 r["planning_time_s"] / r["steps"]
             )
     head = ["Task", "Method", "Mean cost", "% success", "Median step (ms)", "Compile (s)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
     for key in _order(stats):
         s = stats[key]
         step, comp = s["median_step_time_s"], s["compile_time_s"]
         if step is None and per_step.get((s["task"], s["label"])):
             step = statistics.median(per_step[(s["task"], s["label"])])
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    s["task"],
-                    s["label"],
-                    _num(s["cost_all"]),
-                    f"{s['success_rate']:.0f}",
-                    "n/a" if step is None else f"{1e3 * step:.3g}",
-                    "n/a" if comp is None else f"{comp:.3g}",
-                ]
-            )
-            + " |"
+        rows.append(
+            [
+                s["task"],
+                s["label"],
+                _num(s["cost_all"]),
+                f"{s['success_rate']:.0f}",
+                "n/a" if step is None else f"{1e3 * step:.3g}",
+                "n/a" if comp is None else f"{comp:.3g}",
+            ]
         )
-    return "\n".join(lines)
+    return _markdown_table(head, rows)
 
 
 # --------------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from cli_output import error_line, read_records
 
 from into_jax_benchmarks import cli, report, runner, spec, store, video
 
@@ -76,21 +77,9 @@ def base_run(tmp_path_factory):
     return out
 
 
-def _records(out: Path) -> list[dict]:
-    with open(out / "results.jsonl", encoding="utf-8") as f:
-        return [json.loads(line) for line in f]
-
-
-def _error_line(err: str) -> str:
-    """The one line a failed command printed (status 1 or 130): exactly one."""
-    lines = [line for line in err.splitlines() if line.startswith("into-bench ")]
-    assert len(lines) == 1, err
-    return lines[0]
-
-
 # -- run ---------------------------------------------------------------------------------
 def test_run_writes_jsonl_and_manifest(base_run):
-    recs = _records(base_run)
+    recs = read_records(base_run)
     assert len(recs) == 4
     for r in recs:
         assert FIELDS <= set(r)
@@ -147,7 +136,7 @@ def test_resume_after_failure(base_run, tmp_path, monkeypatch, capsys):
         assert cli.main(["run", *RUN, "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err
-    line = _error_line(err)
+    line = error_line(err)
     assert "cartpole__mppi[num_samples=4]: RuntimeError: injected failure in" in line
     assert "1 of 2 parts are in" in line and "continue with: into-bench run" in line
     assert ran == ["cartpole__mppi"]
@@ -155,11 +144,11 @@ def test_resume_after_failure(base_run, tmp_path, monkeypatch, capsys):
     assert [p.name for p in parts] == ["cartpole__mppi.jsonl"]
     assert not list((out / "parts").glob("*.tmp"))
     first = parts[0].read_bytes()
-    assert len(_records(out)) == 2  # results.jsonl rebuilt after the finished pair
+    assert len(read_records(out)) == 2  # results.jsonl rebuilt after the finished pair
 
     assert cli.main(["run", *RUN, "--out", str(out), "--resume"]) == 0
     assert (out / "parts" / "cartpole__mppi.jsonl").read_bytes() == first
-    recs = _records(out)
+    recs = read_records(out)
     keys = [(r["task"], r["label"], r["seed"]) for r in recs]
     assert len(keys) == len(set(keys)) == 4
     man = json.loads((out / "manifest.json").read_text())
@@ -181,18 +170,18 @@ def test_deterministic(base_run, tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert f"JAX compilation cache: {os.environ['INTO_JAX_CACHE_DIR']} (" in err
     assert "watchdog" not in err and not list(out.glob("watchdog-*"))  # a normal run
-    again = {r["seed"]: (r["cost"], r["steps"], r["success"]) for r in _records(out)}
+    again = {r["seed"]: (r["cost"], r["steps"], r["success"]) for r in read_records(out)}
     first = {
         r["seed"]: (r["cost"], r["steps"], r["success"])
-        for r in _records(base_run)
+        for r in read_records(base_run)
         if r["label"] == "mppi"
     }
     assert again == first
-    assert all(r["median_step_time_s"] is None for r in _records(out))
+    assert all(r["median_step_time_s"] is None for r in read_records(out))
 
 
 def test_small_results_are_json():
-    recs = _records(DATA)
+    recs = read_records(DATA)
     assert {r["method"] for r in recs} == {"into", "mppi", "naive", "ilqg"}
     assert all(FIELDS <= set(r) for r in recs)
     man = json.loads((DATA / "manifest.json").read_text())
@@ -436,7 +425,7 @@ def test_methods_all_includes_the_methods_beyond_the_paper(capsys):
     assert (name, over) == ("into-adaptive", {"ess_target": 0.3})
     _, method_over = cli.parse_sets(parser, ["into-adaptive.k_min=0.1"], methods.names())
     assert method_over == {"into-adaptive": {"k_min": 0.1}}
-    recs = [r for r in _records(DATA) if r["method"] == "into"]
+    recs = [r for r in read_records(DATA) if r["method"] == "into"]
     extra = [dict(r, method="ps", label="ps") for r in recs]
     text = report.markdown_table(recs + extra)
     table_i, per_method = text.split("\n\n")[:2]
@@ -694,10 +683,10 @@ def test_a_late_failure_is_one_line_and_keeps_finished_episodes(
     err = capsys.readouterr().err
     assert rc == (130 if fault == "ctrl-c" else 1), err
     assert "Traceback" not in err and "line two" not in err
-    line = _error_line(err)
+    line = error_line(err)
     # The finished pair is kept, named, and the line says how to continue.
     assert [p.name for p in (out / "parts").iterdir()] == ["cartpole__mppi.jsonl"]
-    assert len(_records(out)) == 2
+    assert len(read_records(out)) == 2
     assert "1 of 2 parts are in" in line and "(cartpole__mppi.jsonl)" in line
     command = line.split("continue with: ", 1)[1]
     assert command.startswith("into-bench run ") and command.endswith("--resume")
@@ -719,7 +708,7 @@ def test_a_late_failure_is_one_line_and_keeps_finished_episodes(
     calls = _fake_pairs(monkeypatch)
     assert cli.main(shlex.split(command)[1:]) == 0
     assert calls == ["cartpole__mppi[num_samples=4]"]
-    assert len(_records(out)) == 4
+    assert len(read_records(out)) == 4
 
 
 ONE = ["--tasks", "cartpole", "--seeds", "1", "--no-progress"]
@@ -857,7 +846,7 @@ def test_an_unexpected_error_is_one_line_unless_debugging(tmp_path, monkeypatch,
     assert cli.main(["table", str(DATA)]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "more lines" not in err
-    assert _error_line(err) == (
+    assert error_line(err) == (
         "into-bench table: error: ZeroDivisionError: deep inside (unexpected; run with "
         "INTO_BENCH_DEBUG=1 for the traceback)"
     )

@@ -13,24 +13,13 @@ import threading
 from pathlib import Path
 
 import pytest
+from cli_output import error_line, read_records
 
 from into_jax_benchmarks import cli, report
 
 DATA = Path(__file__).parent / "data" / "small_results"
 
 pytestmark = pytest.mark.usefixtures("cli_cache_dir")
-
-
-def _records(out: Path) -> list[dict]:
-    with open(out / "results.jsonl", encoding="utf-8") as f:
-        return [json.loads(line) for line in f]
-
-
-def _error_line(err: str) -> str:
-    """The one line a failed command printed (status 1 or 130): exactly one."""
-    lines = [line for line in err.splitlines() if line.startswith("into-bench ")]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def test_table(tmp_path, capsys):
@@ -47,7 +36,7 @@ def test_table(tmp_path, capsys):
     claims = text.split("qualitative claims")[-1]
     assert claims.count("| **") == 6
     assert "**not measured**" in claims  # the small results have cartpole only
-    verdicts = dict((c, v) for c, v, _ in report.claims(report.summarize(_records(DATA))))
+    verdicts = dict((c, v) for c, v, _ in report.claims(report.summarize(read_records(DATA))))
     assert verdicts["iLQG fails (0 %) the three contact tasks"] == report.UNMEASURED
     assert verdicts["iLQG is best on cartpole (lowest cost)"] in (report.HOLDS, report.FAILS)
 
@@ -152,7 +141,7 @@ def test_plot_leaves_a_fifo_in_its_folder_as_it_is(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     os.mkfifo(tmp_path / "cost.png")  # nobody reads it
     assert cli.main(["plot", str(DATA), "--out", str(tmp_path)]) == 1
-    line = _error_line(capsys.readouterr().err)
+    line = error_line(capsys.readouterr().err)
     assert line == (
         f"into-bench plot: error: cannot write {tmp_path / 'cost.png'}: is a FIFO that nobody "
         "reads (left as it is)"

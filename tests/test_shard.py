@@ -15,6 +15,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from cli_output import read_records
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,10 +36,6 @@ SCRIPT = textwrap.dedent(
     assert cli.main([*common, "--out", out + "/all"]) == 0   # default: every device
     """
 )
-
-
-def _records(path: Path) -> list[dict]:
-    return [json.loads(line) for line in (path / "results.jsonl").read_text().splitlines()]
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +61,7 @@ def sharded_runs(tmp_path_factory):
 
 @pytest.mark.slow
 def test_shard_over_four_devices_matches_one_device(sharded_runs):
-    four, one = _records(sharded_runs / "four"), _records(sharded_runs / "one")
+    four, one = read_records(sharded_runs / "four"), read_records(sharded_runs / "one")
     assert [r["seed"] for r in four] == [r["seed"] for r in one] == list(range(6))
     assert {r["num_devices"] for r in four} == {4}
     assert {r["num_devices"] for r in one} == {1}
@@ -77,12 +74,12 @@ def test_shard_over_four_devices_matches_one_device(sharded_runs):
 
 @pytest.mark.slow
 def test_shard_default_uses_every_device_and_records_it(sharded_runs):
-    recs = _records(sharded_runs / "all")
+    recs = read_records(sharded_runs / "all")
     assert {r["num_devices"] for r in recs} == {4}
     manifest = json.loads((sharded_runs / "all" / "manifest.json").read_text())
     assert manifest["num_devices_used"] == 4
     assert len(manifest["devices_used"]) == 4
-    four = _records(sharded_runs / "four")
+    four = read_records(sharded_runs / "four")
     assert [r["cost"] for r in recs] == [r["cost"] for r in four]
 
 
