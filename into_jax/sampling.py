@@ -289,6 +289,62 @@ class _Config(NamedTuple):
     mixing: dict
 
 
+def _weight_rules(kw: dict, ess_target) -> tuple[Any, Any, Any, Any]:
+    """The checked ``temperature``, ``beta_rule``, ``kl_ratio`` and ``beta_ess_target``.
+
+    ``temperature`` and ``beta_rule`` may be traced bools (``True``: ``"normalized"``;
+    ``"ratio"``)."""
+    temperature, beta_rule = kw["temperature"], kw["beta_rule"]
+    if not is_traced(temperature):
+        check_choice("temperature", temperature, sampler.TEMPERATURES)
+    if not is_traced(beta_rule):
+        check_choice("beta_rule", beta_rule, sampler.BETA_RULES)
+    kl_ratio = check_positive("kl_ratio", kw["kl_ratio"])
+    beta_ess_target = kw["beta_ess_target"]
+    if isinstance(beta_rule, str) and beta_rule == "ess":
+        if beta_ess_target is None:
+            raise ValueError("beta_ess_target: beta_rule='ess' needs a target in (0, 1]")
+        beta_ess_target = check_ess_target(beta_ess_target)
+    if (is_traced(beta_rule) or beta_rule != "fixed") and ess_target is not None:
+        raise ValueError(
+            f"beta_rule: {beta_rule!r} needs a fixed lambda_ (ess_target=None): an "
+            "ESS-targeted lambda and beta would chase the same target"
+        )
+    return temperature, beta_rule, kl_ratio, beta_ess_target
+
+
+def _agreement_settings(kw: dict, k) -> dict:
+    """The checked settings of ``mixing="agreement"`` (:mod:`into_jax.adaptive`)."""
+    mix = {"k_min": check_unit("k_min", kw["k_min"])}
+    if not is_traced(k) and mix["k_min"] > k:
+        raise ValueError(f"k_min: must be <= k (k_max) = {k}, got {mix['k_min']}")
+    mix["beta_max_factor"] = check_beta_max_factor(kw["beta_max_factor"])
+    if not isinstance(kw["adapt_beta"], bool):
+        raise TypeError(f"adapt_beta: expected a bool, got {kw['adapt_beta']!r}")
+    mix["adapt_beta"] = kw["adapt_beta"]
+    return mix
+
+
+def _check_ilqg_needs(ilqg_maybe: bool, **used: bool) -> None:
+    """``use_ilqg`` must be on where a setting in ``used`` (its name: whether it is
+    set) needs iLQG's solution."""
+    needs = [name for name, on in used.items() if on]
+    if needs and not ilqg_maybe:
+        raise ValueError(f"use_ilqg: {', '.join(needs)} needs iLQG (use_ilqg=True)")
+
+
+def _check_counts(num_samples, num_active, num_candidates: int, greedy_on) -> None:
+    """Enough samples for the candidates, and one more for a weighted mean (predictive
+    sampling may keep only its candidates)."""
+    fewest = max(num_candidates + (0 if greedy_on is True else 1), 1)
+    for name, count in (("num_samples", num_samples), ("num_active", num_active)):
+        if isinstance(count, int) and count < fewest:
+            raise ValueError(
+                f"{name}: with candidates=True it counts the {num_candidates} zero-noise "
+                f"candidates and must be >= {fewest}, got {count}"
+            )
+
+
 def _configure(task: Task, kw: dict) -> _Config:
     """Checks :func:`sampler_controller`'s settings and resolves the switches."""
     num_samples = check_int("num_samples", kw["num_samples"])
@@ -327,58 +383,24 @@ def _configure(task: Task, kw: dict) -> _Config:
     except (TypeError, ValueError) as err:  # named as the controller's keyword
         raise type(err)(str(err).replace("share:", "proposal_share:", 1)) from None
     share_maybe = is_traced(share) or share > 0
-    # temperature and beta_rule may be traced bools (True: "normalized"; "ratio").
-    temperature, beta_rule = kw["temperature"], kw["beta_rule"]
-    if not is_traced(temperature):
-        check_choice("temperature", temperature, sampler.TEMPERATURES)
-    if not is_traced(beta_rule):
-        check_choice("beta_rule", beta_rule, sampler.BETA_RULES)
-    kl_ratio = check_positive("kl_ratio", kw["kl_ratio"])
-    beta_ess_target = kw["beta_ess_target"]
-    if isinstance(beta_rule, str) and beta_rule == "ess":
-        if beta_ess_target is None:
-            raise ValueError("beta_ess_target: beta_rule='ess' needs a target in (0, 1]")
-        beta_ess_target = check_ess_target(beta_ess_target)
-    if (is_traced(beta_rule) or beta_rule != "fixed") and ess_target is not None:
-        raise ValueError(
-            f"beta_rule: {beta_rule!r} needs a fixed lambda_ (ess_target=None): an "
-            "ESS-targeted lambda and beta would chase the same target"
-        )
-    mix = {}
-    if mixing == "agreement":
-        mix["k_min"] = check_unit("k_min", kw["k_min"])
-        if not is_traced(k) and mix["k_min"] > k:
-            raise ValueError(f"k_min: must be <= k (k_max) = {k}, got {mix['k_min']}")
-        mix["beta_max_factor"] = check_beta_max_factor(kw["beta_max_factor"])
-        if not isinstance(kw["adapt_beta"], bool):
-            raise TypeError(f"adapt_beta: expected a bool, got {kw['adapt_beta']!r}")
-        mix["adapt_beta"] = kw["adapt_beta"]
+    temperature, beta_rule, kl_ratio, beta_ess_target = _weight_rules(kw, ess_target)
+    mix = _agreement_settings(kw, k) if mixing == "agreement" else {}
     # A traced k may be anything in [0, 1]: keep the iLQG term in the program.
     k_on = is_traced(k) or k > 0
-    needs_ilqg = [
-        name
-        for name, used in (
-            ("k > 0", k_on),
-            ("sample_around='ilqg'", around_maybe),
-            ("mixing='agreement'", mixing == "agreement"),
-            ("plan_from_ilqg", ilqg_plan_maybe),
-            ("polish", polish_maybe),
-            ("proposal_share > 0", share_maybe),
-            (f"beta_rule={beta_rule!r}", is_traced(beta_rule) or beta_rule != "fixed"),
-        )
-        if used
-    ]
-    if needs_ilqg and not ilqg_maybe:
-        raise ValueError(f"use_ilqg: {', '.join(needs_ilqg)} needs iLQG (use_ilqg=True)")
+    _check_ilqg_needs(
+        ilqg_maybe,
+        **{
+            "k > 0": k_on,
+            "sample_around='ilqg'": around_maybe,
+            "mixing='agreement'": mixing == "agreement",
+            "plan_from_ilqg": ilqg_plan_maybe,
+            "polish": polish_maybe,
+            "proposal_share > 0": share_maybe,
+            f"beta_rule={beta_rule!r}": is_traced(beta_rule) or beta_rule != "fixed",
+        },
+    )
     num_candidates = (1 + int(ilqg_maybe)) if candidates_maybe else 0
-    # Predictive sampling may keep only its candidates; a weighted mean needs a sample.
-    fewest = num_candidates + (0 if greedy_on is True else 1)
-    for name, count in (("num_samples", num_samples), ("num_active", num_active)):
-        if isinstance(count, int) and count < max(fewest, 1):
-            raise ValueError(
-                f"{name}: with candidates=True it counts the {num_candidates} zero-noise "
-                f"candidates and must be >= {max(fewest, 1)}, got {count}"
-            )
+    _check_counts(num_samples, num_active, num_candidates, greedy_on)
     for name in ("merge_rollouts", "reuse_nominal"):
         if not isinstance(kw[name], bool):
             raise TypeError(f"{name}: expected a bool, got {kw[name]!r}")

@@ -39,6 +39,34 @@ def test_bad_hyperparameters_raise_value_error_naming_them(short_task, method, k
         into_jax.make_controller(method, short_task, **kwargs)
 
 
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(use_ilqg=False, k=0.5), r"use_ilqg: k > 0 needs iLQG"),
+        (dict(use_ilqg=False, k=0.0, polish=True), r"use_ilqg: polish needs iLQG"),
+        (dict(use_ilqg=False, k=0.0, proposal_share=0.5), r"use_ilqg: proposal_share > 0"),
+        (dict(num_samples=2, candidates=True), r"num_samples: .* must be >= 3, got 2"),
+        (dict(num_samples=4, num_active=2, candidates=True), r"num_active: .* >= 3, got 2"),
+        (dict(num_samples=4, num_active=5), r"num_active: must be <= num_samples = 4"),
+        (dict(beta_rule="ess"), r"beta_ess_target: beta_rule='ess' needs a target"),
+        (dict(beta_rule="ratio", ess_target=0.5), r"beta_rule: 'ratio' needs a fixed lambda_"),
+        (dict(temperature="hot"), r"temperature"),
+        (dict(mixing="agreement", k=0.3, k_min=0.5), r"k_min: must be <= k \(k_max\) = 0.3"),
+    ],
+)
+def test_sampler_settings_that_do_not_fit_together(short_task, kwargs, match):
+    kw = {"num_samples": 6, "lambda_": 1.0, "beta": 0.5, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        into_jax.sampling.sampler_controller(short_task, **kw)
+
+
+def test_greedy_sampling_may_keep_only_its_candidates(short_task):
+    # Predictive sampling needs no noisy sample beside the two candidates.
+    into_jax.sampling.sampler_controller(
+        short_task, num_samples=2, lambda_=1.0, candidates=True, greedy=True
+    )
+
+
 def test_bad_types_raise_type_error(short_task):
     with pytest.raises(TypeError, match="num_samples"):
         into_jax.make_controller("mppi", short_task, num_samples=2.5)
