@@ -165,3 +165,21 @@ def test_committed_full_tables_keep_their_settings(folder):
 
 # The defaults of two settings when the committed full tables were made.
 THEN = {"derivatives": "jacfwd", "proposal_share": 0.0}
+
+
+@pytest.mark.parametrize("folder", ["table_cpu_cartpole_fresh", "table_cpu_finger_fresh"])
+def test_committed_fresh_tables_have_todays_settings(folder):
+    # The tables made under today's defaults: their commands give their records, and
+    # `--resume` on them runs nothing again.
+    from into_jax import methods, tasks
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
+    pairs = json.loads((root / "manifest.json").read_text())["pairs"]
+    assert len(pairs) == 8
+    task = None
+    for key, s in pairs.items():
+        assert set(s.get("task_overrides", {})) <= {"episode_steps"}, key  # the finger's 1000
+        task = task or tasks.get(s["task"], **s.get("task_overrides", {}))
+        assert s["method"] in methods.names(), key
+        eff = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
