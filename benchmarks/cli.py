@@ -49,17 +49,19 @@ the batch: the batch's time per loop iteration times the episode's own step coun
 (:func:`into_jax.mpc.make_mpc_step`) over ``--step-timing-calls`` calls (default 20)
 after a warm-up call, following seed 0's closed loop (0 disables it: ``null``).
 
-Variants in one program (``--batch-variants``; on by default for ``ablate``, where
-``--no-batch-variants`` turns it off; off for ``run`` and ``quick``). Pairs of one
-sampler-based method (``into``, ``mppi``, ``naive``) that agree on everything static
-(task and its config, episode steps, seeds, ``num_samples``, iLQG's settings) and
-differ only in hyperparameters that can be traced inputs (``lambda_``, ``beta``,
-``k``, a scalar ``noise_sigma``, ``sample_around``, ``covariance``, ``candidates``,
-``ess_target``) run as ONE compiled program, ``jit(vmap over variants of vmap over
-seeds)``, e.g. all of ``ablate``'s variants of a task. Each pair keeps its part file,
-its records (same per-episode values as a separate run up to float rounding: traced
-settings take a few other code paths, e.g. a traced ``sample_around`` rolls the
-samples out apart from iLQG's line search) and its fingerprint; ``--resume`` runs only
+Variants in one program (``--batch-variants``; on by default for ``ablate`` and
+``quick``, where ``--no-batch-variants`` turns it off, and for ``run`` wherever the
+device is not a CPU). Pairs whose controllers are configurations of the sampler
+(``into``, ``mppi``, ``naive``, ``ps``, and ``ilqg`` with any of them) that agree on
+everything static (task and its config, episode steps, seeds, ``num_samples``, iLQG's
+settings) and differ only in settings that can be traced inputs (``lambda_``,
+``beta``, ``k``, a scalar ``noise_sigma``, ``sample_around``, ``covariance``,
+``candidates``, the method's switches) run as ONE compiled program, ``jit(vmap over
+variants of vmap over seeds)``, e.g. all of ``ablate``'s variants of a task. Each pair
+keeps its part file, its records (same per-episode values as a separate run up to
+float rounding: traced settings take a few other code paths, e.g. a traced
+``sample_around`` rolls the samples out apart from iLQG's line search) and its
+fingerprint; ``--resume`` runs only
 the missing pairs of a group. Timing is then the group's, not separable per
 variant: ``compile_time_s`` is the shared program's (on every record of the group),
 ``batch_time_s`` the group's wall time, and ``planning_time_s = batch_time_s * steps /
@@ -371,7 +373,7 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         default=None,
         help="run the pairs of a task whose controllers are sampler configurations (into, "
         "mppi, naive, ps, ilqg, ...) and differ only in traceable settings as one compiled "
-        "program (default: on for ablate, and for run and quick wherever the device is not "
+        "program (default: on for ablate and quick, and for run wherever the device is not "
         "a CPU)",
     )
     p.add_argument(
@@ -436,11 +438,14 @@ def build_parser() -> argparse.ArgumentParser:
     _common_run_args(p, seeds_default=3)
     # Quick must finish in minutes on a laptop CPU, where each MJX program costs about
     # a minute to compile: a 7 s budget (iLQG swings up in 4.5-5.7 s here), no second
-    # program for step timing (time per step comes from the episode batch), and a
-    # fresh folder each time.
+    # program for step timing (time per step comes from the episode batch), the five
+    # methods as one program (one compile instead of five: docs/PERF.md), and a fresh
+    # folder each time.
     # (--overwrite's None: on unless --resume; the budget applies unless --episode-steps
     # or --set task.episode_steps gives one.)
-    p.set_defaults(default_episode_steps=700, step_timing_calls=0, overwrite=None)
+    p.set_defaults(
+        default_episode_steps=700, step_timing_calls=0, overwrite=None, batch_variants=True
+    )
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR", **_WITH_VALUES)
     p.add_argument("--tasks", required=True, help="T1,T2 or all")

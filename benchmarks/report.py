@@ -435,34 +435,50 @@ def quick_table(records: Iterable[dict]) -> str:
     """method | mean cost | success % | median step time | compile time.
 
     Without a timed single step (``--step-timing-calls 0``), the step time is the
-    median over episodes of the batch's planning time per executed step.
+    median over episodes of the batch's planning time per executed step. Where methods
+    shared one program (``--batch-variants``) their times are the program's, marked
+    "(shared)".
     """
     records = list(records)
     stats = summarize(records)
     per_step: dict[tuple, list[float]] = {}
+    group: dict[tuple, int] = {}  # how many methods shared a pair's program
     for r in records:
+        key = (r["task"], r["label"])
+        group[key] = max(group.get(key, 1), r.get("batched_variants") or 1)
         if r.get("steps"):
             per_step.setdefault((r["task"], r["label"]), []).append(
                 r["planning_time_s"] / r["steps"]
             )
     head = ["Task", "Method", "Mean cost", "% success", "Median step (ms)", "Compile (s)"]
     rows = []
+    shared = 0  # the most methods that shared one program
     for key in _order(stats):
         s = stats[key]
         step, comp = s["median_step_time_s"], s["compile_time_s"]
         if step is None and per_step.get((s["task"], s["label"])):
             step = statistics.median(per_step[(s["task"], s["label"])])
+        n = group.get((s["task"], s["label"]), 1)
+        mark = " (shared)" if n > 1 else ""
+        shared = max(shared, n)
         rows.append(
             [
                 s["task"],
                 s["label"],
                 _num(s["cost_all"]),
                 f"{s['success_rate']:.0f}",
-                "n/a" if step is None else f"{1e3 * step:.3g}",
-                "n/a" if comp is None else f"{comp:.3g}",
+                "n/a" if step is None else f"{1e3 * step:.3g}{mark}",
+                "n/a" if comp is None else f"{comp:.3g}{mark}",
             ]
         )
-    return _markdown_table(head, rows)
+    table = _markdown_table(head, rows)
+    if shared > 1:
+        table += (
+            f"\n\nShared: one program ran up to {shared} methods together; its step and "
+            "compile times are the program's, not each method's (`--no-batch-variants`: "
+            "a program each)."
+        )
+    return table
 
 
 # --------------------------------------------------------------------------------------

@@ -859,6 +859,11 @@ def test_resume_command():
     argv = ["quick", "--out", "a b", "--overwrite", "--methods", "mppi[k=1]"]
     assert cli.resume_command(argv) == "into-bench quick --out 'a b' --methods 'mppi[k=1]' --resume"
     assert cli.resume_command(["run", "--resume"]) == "into-bench run --resume"
+    # quick runs its methods as one program unless told otherwise.
+    assert cli.build_parser().parse_args(["quick"]).batch_variants is True
+    assert cli.build_parser().parse_args(["quick", "--no-batch-variants"]).batch_variants is False
+    run = ["run", "--tasks", "cartpole", "--seeds", "1", "--out", "x"]
+    assert cli.build_parser().parse_args(run).batch_variants is None  # auto: off on a CPU
     # quick starts over by default, but not with --resume.
     args = cli.build_parser().parse_args(["quick", "--resume"])
     assert args.overwrite is None and args.resume

@@ -242,3 +242,12 @@ def test_table_filters_seeds_and_renders_decisions(tmp_path):
         cli.seed_ranges("0-x")
     with pytest.raises(argparse.ArgumentTypeError, match="A <= B"):
         cli.seed_ranges("5-1")
+
+
+def test_quick_table_marks_times_of_a_shared_program():
+    records = read_records(DATA)
+    assert "(shared)" not in report.quick_table(records)
+    shared = report.quick_table([dict(r, batched_variants=3) for r in records])
+    rows = [line for line in shared.splitlines() if line.startswith("| ") and "Task" not in line]
+    assert rows and all(line.count("(shared)") == 2 for line in rows)
+    assert "one program ran up to 3 methods together" in shared
