@@ -447,9 +447,7 @@ def quick_table(records: Iterable[dict]) -> str:
         key = (r["task"], r["label"])
         group[key] = max(group.get(key, 1), r.get("batched_variants") or 1)
         if r.get("steps"):
-            per_step.setdefault((r["task"], r["label"]), []).append(
-                r["planning_time_s"] / r["steps"]
-            )
+            per_step.setdefault(key, []).append(r["planning_time_s"] / r["steps"])
     head = ["Task", "Method", "Mean cost", "% success", "Median step (ms)", "Compile (s)"]
     rows = []
     shared = 0  # the most methods that shared one program
@@ -608,10 +606,8 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
 
 
 def claims_markdown(stats: dict) -> str:
-    lines = ["| Paper's claim | In our data | Evidence |", "|---|---|---|"]
-    for claim, verdict, ev in claims(stats):
-        lines.append(f"| {claim} | **{verdict}** | {ev} |")
-    return "\n".join(lines)
+    rows = [[claim, f"**{verdict}**", ev] for claim, verdict, ev in claims(stats)]
+    return _markdown_table(["Paper's claim", "In our data", "Evidence"], rows)
 
 
 def _settings_line(stats: dict, manifest: dict | list[dict] | None) -> str:

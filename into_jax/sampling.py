@@ -325,7 +325,7 @@ def _agreement_settings(kw: dict, k) -> dict:
     return mix
 
 
-def _check_ilqg_needs(ilqg_maybe: bool, **used: bool) -> None:
+def _check_ilqg_needs(ilqg_maybe: bool, used: dict[str, bool]) -> None:
     """``use_ilqg`` must be on where a setting in ``used`` (its name: whether it is
     set) needs iLQG's solution."""
     needs = [name for name, on in used.items() if on]
@@ -389,7 +389,7 @@ def _configure(task: Task, kw: dict) -> _Config:
     k_on = is_traced(k) or k > 0
     _check_ilqg_needs(
         ilqg_maybe,
-        **{
+        {
             "k > 0": k_on,
             "sample_around='ilqg'": around_maybe,
             "mixing='agreement'": mixing == "agreement",
