@@ -40,6 +40,43 @@ import jax
 import jax.numpy as jnp
 
 
+def horizon_scans(fn, *args, horizon: int) -> list[str]:
+    """The ``lax.scan`` loops of length ``horizon`` in ``fn``'s program, outermost ones
+    only, each named by the loops around it (``"while/scan"``: a scan inside one
+    ``while_loop``). On a GPU each is a pass of ``horizon`` sequential steps, which
+    sets a control step's latency (a rollout batch of any width, or the backward
+    pass; docs/PERF.md).
+
+    Examples:
+      >>> import jax
+      >>> from into_jax_benchmarks.perf import horizon_scans
+      >>> def two(x):
+      ...     y = jax.lax.scan(lambda c, _: (c + 1, None), x, None, length=5)[0]
+      ...     return jax.lax.while_loop(lambda c: c < 9,
+      ...         lambda c: jax.lax.scan(lambda d, _: (d * 2, None), c, None, length=5)[0], y)
+      >>> horizon_scans(two, 1.0, horizon=5)
+      ['scan', 'while/scan']
+    """
+    loops = ("while", "cond", "scan")
+
+    def walk(jaxpr, path):
+        found = []
+        for eqn in jaxpr.eqns:
+            name = eqn.primitive.name
+            if name == "scan" and eqn.params["length"] == horizon:
+                found.append("/".join((*path, "scan")))
+                continue
+            inner = (*path, name) if name in loops else path
+            for param in eqn.params.values():
+                for sub in param if isinstance(param, (tuple, list)) else (param,):
+                    sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr
+                    if hasattr(sub, "eqns"):
+                        found += walk(sub, inner)
+        return found
+
+    return walk(jax.make_jaxpr(fn)(*args).jaxpr, ())
+
+
 def _lower_and_compile(jitted, *args):
     """(compiled, total seconds, seconds of tracing + lowering alone)."""
     t0 = time.perf_counter()

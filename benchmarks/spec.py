@@ -342,6 +342,7 @@ ADDED_LATER: dict[str, Any] = {
     "derivatives": "jacfwd",
     "fd_eps": 1e-3,
     "box_qp_unroll": "auto",  # iLQG's box QP compiled as a loop or unrolled (same plans)
+    "mu_ladder": 1,  # iLQG's mu retries one after another or batched (same plans)
     "reuse_nominal": True,  # the iLQG controller's speed switch (results the same)
     # The weights' options beyond the paper (into, mppi) and ps's iLQG candidate.
     "temperature": "raw",

@@ -47,6 +47,7 @@ from into_jax import (  # noqa: F401
     mppi,
     naive,
     plotting,
+    precision,
     problem,
     ps,
     render,

@@ -29,6 +29,7 @@ import numpy as np
 
 from into_jax.checks import check_int, check_positive
 from into_jax.controller import Controller, shift_plan
+from into_jax.precision import precise
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 
@@ -155,6 +156,7 @@ def cem(
             fallback=carry.fallback | ~ok,
         )
 
+    @precise
     def step(state: CEMState, x: jax.Array, key: jax.Array):
         task.check_state(x)
         task.check_plan(state.U, "state.U")

@@ -34,6 +34,7 @@ import mujoco
 from mujoco import mjx
 
 from into_jax import dynamics, small_linalg
+from into_jax.precision import precise
 from into_jax.problem import Problem, as_problem
 from into_jax.task import Task
 
@@ -206,6 +207,7 @@ def _implicit_physics(task: Task) -> Callable[[mjx.Model, mjx.Data], mjx.Data] |
 def _jitted_control_step(model, template, layout, n_substeps, physics):
     # Closes over the task's parts, not the task, so that the cache below keeps no
     # task alive.
+    @precise
     def control_step(x: jax.Array, u: jax.Array) -> jax.Array:
         x_next, _ = dynamics.control_step(model, template, layout, n_substeps, x, u, physics)
         return x_next.astype(x.dtype)

@@ -40,6 +40,7 @@ from mujoco import mjx
 
 from into_jax.checks import check_int, check_positive
 from into_jax.controller import Controller, shift_plan
+from into_jax.precision import precise
 from into_jax.rollout import rollout
 from into_jax.task import Task
 
@@ -142,6 +143,7 @@ def gradshoot(
             U = task.clip_controls(jnp.asarray(U0))
         return GradShootState(U=U, opt_state=optimizer.init(U))
 
+    @precise
     def step(state: GradShootState, x: jax.Array, key: jax.Array):
         del key  # deterministic
         task.check_state(x)

@@ -30,6 +30,7 @@ One iteration from the nominal ``(X, U)``:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import chex
@@ -41,6 +42,7 @@ from into_jax import derivatives as derivatives_lib
 from into_jax import lqr
 from into_jax.checks import check_choice, check_int, check_number, check_numbers, check_positive
 from into_jax.controller import Controller, PlanState, Prediction, make_init, shift_plan
+from into_jax.precision import precise
 from into_jax.problem import Problem, as_problem
 from into_jax.rollout import (
     Trajectory,
@@ -77,8 +79,15 @@ class ILQGResult(NamedTuple):
       nominal: the trajectory of the (clipped) warm start.
       nominal_reused: ``nominal`` came from the previous step's prediction
         (``solve(..., nominal=...)`` with ``reused``), not from a rollout of its own.
-      extra: trajectories of the open-loop plans passed as ``solve(..., extra=V)``,
-        rolled out in the same batch as the line search (``None`` without them).
+      extra: trajectories of the extra members of the line search's batch
+        (``solve(..., extra=V)`` or ``extra_members=``), rolled out in the same batch
+        as the line search (``None`` without them).
+      policy: the local feedback policy of the last iteration
+        (:class:`FeedbackPolicy`: its nominal and gains), which ``extra_members`` and
+        :func:`policy_controls` read.
+      backward_passes: backward passes run over all iterations (the first try and the
+        retries with a larger ``mu``) ``[]``.
+      alpha: the step size of the last accepted step (0 if none) ``[]``.
     """
 
     U: jax.Array
@@ -100,6 +109,58 @@ class ILQGResult(NamedTuple):
     nominal: Trajectory
     extra: Trajectory | None = None
     nominal_reused: jax.Array | bool = False
+    policy: FeedbackPolicy | None = None
+    backward_passes: jax.Array | int = 0
+    alpha: jax.Array | float = 0.0
+
+
+class FeedbackPolicy(NamedTuple):
+    """iLQG's local policy of one iteration, ``u_t(x, alpha) = U_t + alpha k_t + K_t (x - X_t)``.
+
+    Attributes:
+      U: the nominal controls ``[T, nu]``. X: the nominal states ``[T+1, nx]``.
+      K: feedback gains ``[T, nu, nx]``. k: feedforward ``[T, nu]``.
+      valid: the backward pass that made ``K, k`` succeeded ``[]``.
+    """
+
+    U: jax.Array
+    X: jax.Array
+    K: jax.Array
+    k: jax.Array
+    valid: jax.Array
+
+
+def policy_controls(policy: FeedbackPolicy, X: jax.Array, alpha: float | jax.Array) -> jax.Array:
+    """``U_t + alpha k_t + K_t (x_t - X_t)`` along the states ``X [..., T+1, nx]``:
+    ``[..., T, nu]``, unclipped (the policy's mean where the forward pass clips)."""
+    dx = X[..., :-1, :] - policy.X[:-1]
+    return policy.U + alpha * policy.k + jnp.einsum("tij,...tj->...ti", policy.K, dx)
+
+
+class ExtraMembers(NamedTuple):
+    """Members of the line search's batch besides its steps: ``M`` rollouts of
+    ``u_t = clip(U_t + alpha k_t + K_t (x_t - X_t))`` with ``X`` the iteration's nominal
+    states (zero gains and ``alpha`` for an open-loop plan).
+
+    Attributes:
+      U: ``[M, T, nu]``. K: ``[M, T, nu, nx]``. k: ``[M, T, nu]``. alpha: ``[M]``.
+    """
+
+    U: jax.Array
+    K: jax.Array
+    k: jax.Array
+    alpha: jax.Array
+
+
+def open_loop_members(V: jax.Array, nx: int) -> ExtraMembers:
+    """The open-loop plans ``V [M, T, nu]`` as :class:`ExtraMembers` (zero gains)."""
+    M, T, nu = V.shape
+    return ExtraMembers(
+        U=V,
+        K=jnp.zeros((M, T, nu, nx), V.dtype),
+        k=jnp.zeros((M, T, nu), V.dtype),
+        alpha=jnp.zeros((M,), V.dtype),
+    )
 
 
 class ILQGParams(NamedTuple):
@@ -127,6 +188,12 @@ class ILQGParams(NamedTuple):
         the CPU, unrolled on accelerators), ``None`` (the while loop) or an int
         ``n >= 1`` (``n`` unrolled iterations). The same plans wherever the QP
         converges within ``n`` iterations.
+      mu_ladder: how many tries of the ``mu`` schedule one batch of backward passes
+        runs at once (:func:`resolve_mu_ladder`): an int ``n >= 1`` (1, the default:
+        one after another) or ``"auto"`` (1 on the CPU, ``MU_LADDER`` on
+        accelerators). The same pass, ``mu`` and schedule as trying them one after
+        another (to rounding); under ``vmap`` the seeds would no longer wait for the
+        one needing the most retries (not yet timed on a card: docs/PERF.md).
     """
 
     iterations: int = 1
@@ -141,6 +208,7 @@ class ILQGParams(NamedTuple):
     derivatives: str = "implicit"
     fd_eps: float = 1e-3
     box_qp_unroll: int | str | None = "auto"
+    mu_ladder: int | str = 1
 
 
 LINE_SEARCHES = ("parallel", "backtracking")
@@ -160,6 +228,7 @@ def make_params(
     derivatives: str = "implicit",
     fd_eps: float = 1e-3,
     box_qp_unroll: int | str | None = "auto",
+    mu_ladder: int | str = 1,
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
@@ -180,6 +249,7 @@ def make_params(
     check_choice("derivatives", derivatives, derivatives_lib.METHODS)
     check_positive("fd_eps", fd_eps)
     lqr.check_box_qp_unroll(box_qp_unroll)
+    check_mu_ladder(mu_ladder)
     return ILQGParams(
         iterations=int(iterations),
         mu_init=float(mu_init),
@@ -193,7 +263,39 @@ def make_params(
         derivatives=derivatives,
         fd_eps=float(fd_eps),
         box_qp_unroll=box_qp_unroll,
+        mu_ladder=mu_ladder,
     )
+
+
+# The tries of the mu schedule one batched backward pass runs on an accelerator under
+# mu_ladder="auto": on a card a pass costs its 75 sequential steps at any batch width,
+# and from mu_init the schedule needs five retries to reach 1e-3 (docs/PERF.md, "The
+# InTO step at its floor").
+MU_LADDER = 8
+
+
+def check_mu_ladder(mu_ladder: int | str) -> None:
+    """Raises ``ValueError`` unless ``mu_ladder`` is ``"auto"`` or an int ``>= 1``."""
+    if isinstance(mu_ladder, str) and mu_ladder == "auto":
+        return
+    if isinstance(mu_ladder, bool) or not isinstance(mu_ladder, int) or mu_ladder < 1:
+        raise ValueError(f'mu_ladder: must be "auto" or an int >= 1, got {mu_ladder!r}')
+
+
+def resolve_mu_ladder(mu_ladder: int | str = "auto") -> int:
+    """The tries of the ``mu`` schedule one batch of backward passes runs at once.
+
+    ``"auto"`` (resolved when the program is traced): 1 where JAX's default backend is
+    the CPU, where a pass costs its flops and the tries run one after another;
+    :data:`MU_LADDER` elsewhere, where a batch of passes costs what one does.
+
+    Raises:
+      ValueError: ``mu_ladder`` is not ``"auto"`` or an int ``>= 1``.
+    """
+    check_mu_ladder(mu_ladder)
+    if mu_ladder == "auto":
+        return 1 if jax.default_backend() == "cpu" else MU_LADDER
+    return mu_ladder
 
 
 def _increase(mu, dmu, p: ILQGParams):
@@ -224,7 +326,9 @@ class _SolveState(NamedTuple):
       bp: the last successful backward pass (``success``: any pass succeeded).
       expected_reduction: the model's predicted reduction of the last accepted step.
       traj: the trajectory of ``U``.
-      extra: trajectories of ``solve(..., extra=V)`` (``None`` without them).
+      extra: trajectories of the extra members (``None`` without them).
+      policy: the :class:`FeedbackPolicy` of the last iteration.
+      passes: backward passes run. alpha: the step of the last accepted step.
     """
 
     U: jax.Array
@@ -241,6 +345,9 @@ class _SolveState(NamedTuple):
     expected_reduction: jax.Array
     traj: Trajectory
     extra: Trajectory | None = None
+    policy: FeedbackPolicy | None = None
+    passes: jax.Array | int = 0
+    alpha: jax.Array | float = 0.0
 
 
 class _Fixed(NamedTuple):
@@ -250,8 +357,8 @@ class _Fixed(NamedTuple):
       x0: the initial state ``[nx]``. lower, upper: control bounds ``[nu]``.
       alphas: line-search steps ``[J]``.
       zeros_bp: a backward pass of zeros (the retry loop's first carry).
-      extra: the open-loop plans ``[M, T, nu]`` (``None`` without them), and
-        zeros_K ``[M, T, nu, nx]``, zeros_k ``[M, T, nu]``: their zero gains.
+      extra_members: ``(U_nominal [T, nu], bp) -> ExtraMembers`` of each iteration's
+        forward batch (``None`` without extra members).
     """
 
     x0: jax.Array
@@ -259,9 +366,7 @@ class _Fixed(NamedTuple):
     upper: jax.Array
     alphas: jax.Array
     zeros_bp: lqr.BackwardPass
-    extra: jax.Array | None = None
-    zeros_K: jax.Array | None = None
-    zeros_k: jax.Array | None = None
+    extra_members: Callable[[jax.Array, lqr.BackwardPass], ExtraMembers] | None = None
 
 
 class _LineSearch(NamedTuple):
@@ -272,7 +377,8 @@ class _LineSearch(NamedTuple):
       accepted: a step was accepted ``[]``. cost: its smooth cost ``[]``.
       expected: the reduction the model predicted for it ``[]``.
       all_finite: every rollout of the search was finite ``[]``.
-      extra: the trajectories of the open-loop plans (``None`` without them).
+      extra: the trajectories of the extra members (``None`` without them).
+      alpha: the chosen step size ``[]``.
     """
 
     chosen: Trajectory
@@ -281,6 +387,7 @@ class _LineSearch(NamedTuple):
     expected: jax.Array
     all_finite: jax.Array
     extra: Trajectory | None
+    alpha: jax.Array
 
 
 def _zeros_backward_pass(T: int, nu: int, nx: int, dtype) -> lqr.BackwardPass:
@@ -305,7 +412,7 @@ def _backward_pass_with_retries(
     du_upper: jax.Array,
     fixed: _Fixed,
     params: ILQGParams,
-) -> tuple[lqr.BackwardPass, jax.Array, jax.Array]:
+) -> tuple[lqr.BackwardPass, jax.Array, jax.Array, jax.Array]:
     """The backward pass (:func:`into_jax.lqr.backward_pass`), retried with a larger
     ``mu`` until every ``Quu`` is positive definite or ``mu > mu_max``.
 
@@ -315,26 +422,48 @@ def _backward_pass_with_retries(
     control change.
 
     Returns:
-      ``(bp, mu, dmu)``: the last pass (``bp.success`` says whether it is usable) and
-      the regularisation it used.
+      ``(bp, mu, dmu, passes)``: the last pass (``bp.success`` says whether it is
+      usable), the regularisation it used, and the number of passes run.
     """
 
     def cond(c):
         tries, mu_c, _, bp_c = c
         return (tries == 0) | (~bp_c.success & (mu_c <= params.mu_max))
 
+    def one(mu_c):
+        return lqr.backward_pass(
+            lin.A, lin.B, cd, mu_c, du_lower, du_upper, box_qp_unroll=params.box_qp_unroll
+        )
+
     def body(c):
         tries, mu_c, dmu_c, _ = c
         mu_c, dmu_c = jax.lax.cond(
             tries > 0, lambda: _increase(mu_c, dmu_c, params), lambda: (mu_c, dmu_c)
         )
-        bp = lqr.backward_pass(
-            lin.A, lin.B, cd, mu_c, du_lower, du_upper, box_qp_unroll=params.box_qp_unroll
-        )
-        return tries + 1, mu_c, dmu_c, bp
+        return tries + 1, mu_c, dmu_c, one(mu_c)
 
-    _, mu, dmu, bp = jax.lax.while_loop(cond, body, (0, mu, dmu, fixed.zeros_bp))
-    return bp, mu, dmu
+    start = (jnp.zeros((), jnp.int32), mu, dmu, fixed.zeros_bp)
+    rungs = resolve_mu_ladder(params.mu_ladder)
+    if rungs > 1:
+        # The schedule's first tries in one batch: (mu_i, dmu_i) is the i-th try's
+        # regularisation, and try i runs in sequence only where every earlier one
+        # failed and mu_{i-1} <= mu_max. The loop below goes on from the try the
+        # sequence would stop at (a success, or the last one run), so passes, mu and
+        # dmu are those of trying them one after another.
+        mus, dmus = [mu], [dmu]
+        for _ in range(rungs - 1):
+            m, d = _increase(mus[-1], dmus[-1], params)
+            mus.append(m)
+            dmus.append(d)
+        mus, dmus = jnp.stack(mus), jnp.stack(dmus)
+        bps = jax.vmap(one)(mus)
+        ran = jnp.concatenate([jnp.ones((1,), bool), jnp.cumprod(mus[:-1] <= params.mu_max) > 0])
+        stop = bps.success & ran
+        last = jnp.where(jnp.any(stop), jnp.argmax(stop), jnp.sum(ran) - 1)
+        pick = jax.tree.map(lambda a: a[last], bps)
+        start = (last.astype(jnp.int32) + 1, mus[last], dmus[last], pick)
+    passes, mu, dmu, bp = jax.lax.while_loop(cond, body, start)
+    return bp, mu, dmu, passes
 
 
 def _judge(
@@ -370,37 +499,37 @@ def _forward_batch(
     s: _SolveState,
     bp: lqr.BackwardPass,
     alpha_j: jax.Array,
+    members: ExtraMembers | None,
     fixed: _Fixed,
 ) -> tuple[Trajectory, Trajectory | None]:
     """Forward-pass rollouts of the steps ``alpha_j [J]``, ``u_t = clip(U_t + alpha k_t
-    + K_t (x_t - X_t))``, and of ``fixed.extra``, the extra plans ``[M, T, nu]``
-    (open loop: zero gains, no step) in the same ``vmap``: one sequential pass over
-    the horizon.
+    + K_t (x_t - X_t))``, and of the extra ``members`` (:class:`ExtraMembers`, ``M``
+    of them) in the same ``vmap``: one sequential pass over the horizon.
 
     Returns:
       ``(trajs, extra_trajs)``: fields with a leading ``J`` and ``M`` (``None``
-      without the extra plans).
+      without members).
     """
     J = alpha_j.shape[0]
     T, nu = s.U.shape
     nx = s.X.shape[-1]
-    if fixed.extra is None:
+    if members is None:
         trajs = jax.vmap(rollout_feedback, in_axes=(None, 0, None, None, None, None, 0))(
             problem, batched_start(fixed.x0, J), s.U, s.X, bp.K, bp.k, alpha_j
         )
         return trajs, None
-    M = fixed.extra.shape[0]
-    both = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, 0, 0, 0, 0))(
+    M = members.U.shape[0]
+    both = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, None, 0, 0, 0))(
         problem,
         batched_start(fixed.x0, J + M),
-        jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), fixed.extra]),
-        jnp.broadcast_to(s.X, (J + M, T + 1, nx)),
-        jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), fixed.zeros_K]),
-        jnp.concatenate([jnp.broadcast_to(bp.k, (J, T, nu)), fixed.zeros_k]),
-        jnp.concatenate([alpha_j, jnp.zeros((M,), alpha_j.dtype)]),
+        jnp.concatenate([jnp.broadcast_to(s.U, (J, T, nu)), members.U.astype(s.U.dtype)]),
+        s.X,
+        jnp.concatenate([jnp.broadcast_to(bp.K, (J, T, nu, nx)), members.K.astype(bp.K.dtype)]),
+        jnp.concatenate([jnp.broadcast_to(bp.k, (J, T, nu)), members.k.astype(bp.k.dtype)]),
+        jnp.concatenate([alpha_j, members.alpha.astype(alpha_j.dtype)]),
     )
     extra_trajs = jax.tree.map(lambda a: a[J:], both)
-    chex.assert_shape(extra_trajs.U, fixed.extra.shape)
+    chex.assert_shape(extra_trajs.U, (M, T, nu))
     return jax.tree.map(lambda a: a[:J], both), extra_trajs
 
 
@@ -409,13 +538,14 @@ def _parallel_line_search(
     s: _SolveState,
     bp: lqr.BackwardPass,
     expected: jax.Array,
+    members: ExtraMembers | None,
     fixed: _Fixed,
     params: ILQGParams,
 ) -> _LineSearch:
-    """Every step ``alpha_j`` (and the extra plans) in one batch of rollouts; the
+    """Every step ``alpha_j`` (and the extra members) in one batch of rollouts; the
     cheapest accepted step (:func:`_judge`) wins. ``expected [J]``: the predicted
     reductions ``-(alpha_j e0 + alpha_j^2 e1)``."""
-    trajs, extra_trajs = _forward_batch(problem, s, bp, fixed.alphas, fixed)
+    trajs, extra_trajs = _forward_batch(problem, s, bp, fixed.alphas, members, fixed)
     chex.assert_shape(trajs.X, (len(params.alphas), *s.X.shape))
     costs, ok, finite = _judge(trajs, expected, s.cost, bp.success, params.z_min)
     best = jnp.argmin(jnp.where(ok, costs, jnp.inf))
@@ -426,6 +556,7 @@ def _parallel_line_search(
         expected=expected[best],
         all_finite=jnp.all(finite),
         extra=extra_trajs,
+        alpha=fixed.alphas[best],
     )
 
 
@@ -434,15 +565,16 @@ def _backtracking_line_search(
     s: _SolveState,
     bp: lqr.BackwardPass,
     expected: jax.Array,
+    members: ExtraMembers | None,
     fixed: _Fixed,
     params: ILQGParams,
 ) -> _LineSearch:
     """The authors' rule: the steps ``alpha_j`` in order, one rollout each, and the
     first accepted one (:func:`_judge`) wins. ``alpha_0`` is rolled out with the
-    extra plans; the next step only while none was accepted (and never after a
+    extra members; the next step only while none was accepted (and never after a
     failed backward pass). ``expected [J]`` as in :func:`_parallel_line_search`."""
     alphas, n_alpha = fixed.alphas, len(params.alphas)
-    first, extra_trajs = _forward_batch(problem, s, bp, alphas[:1], fixed)
+    first, extra_trajs = _forward_batch(problem, s, bp, alphas[:1], members, fixed)
     costs0, ok0, fin0 = _judge(first, expected[:1], s.cost, bp.success, params.z_min)
     one = jax.tree.map(lambda a: a[0], first)
 
@@ -466,6 +598,7 @@ def _backtracking_line_search(
         expected=expected[j - 1],
         all_finite=all_finite,
         extra=extra_trajs,
+        alpha=alphas[j - 1],
     )
 
 
@@ -486,13 +619,16 @@ def _iteration(problem: Problem, s: _SolveState, fixed: _Fixed, params: ILQGPara
         bad_derivs, lambda: _increase(s.mu, s.dmu, params), lambda: (s.mu, s.dmu)
     )
     du_lower, du_upper = fixed.lower - s.U, fixed.upper - s.U
-    bp, mu, dmu = _backward_pass_with_retries(lin, cd, mu, dmu, du_lower, du_upper, fixed, params)
+    bp, mu, dmu, passes = _backward_pass_with_retries(
+        lin, cd, mu, dmu, du_lower, du_upper, fixed, params
+    )
     alphas = fixed.alphas
     expected = -(alphas * bp.expected[0] + alphas**2 * bp.expected[1])
     search = (
         _parallel_line_search if params.line_search == "parallel" else _backtracking_line_search
     )
-    ls = search(problem, s, bp, expected, fixed, params)
+    members = None if fixed.extra_members is None else fixed.extra_members(s.U, bp)
+    ls = search(problem, s, bp, expected, members, fixed, params)
 
     improvement = jnp.where(ls.accepted, s.cost - ls.cost, 0.0)
     converged = ls.accepted & (improvement <= params.tol * jnp.abs(s.cost))
@@ -520,6 +656,9 @@ def _iteration(problem: Problem, s: _SolveState, fixed: _Fixed, params: ILQGPara
         expected_reduction=jnp.where(accepted, ls.expected, s.expected_reduction),
         traj=jax.tree.map(lambda a, b: jnp.where(accepted, a, b), ls.chosen, s.traj),
         extra=ls.extra,
+        policy=FeedbackPolicy(U=s.U, X=s.X, K=bp.K, k=bp.k, valid=bp.success),
+        passes=s.passes + passes,
+        alpha=jnp.where(accepted, ls.alpha, s.alpha),
     )
 
 
@@ -563,15 +702,15 @@ def _initial_state(
     x0: jax.Array,
     U: jax.Array,
     params: ILQGParams,
-    extra: jax.Array | None,
+    extra_members: Callable[[jax.Array, lqr.BackwardPass], ExtraMembers] | None,
     nominal: Trajectory | None,
 ) -> tuple[_SolveState, _Fixed]:
     """The first carry of :func:`solve`'s loop and what every iteration reads.
 
     The plan is ``U [T, nu]`` clipped (non-finite entries 0) and its trajectory from
     ``x0 [nx]`` is ``nominal`` or a rollout; ``mu = mu_init``, ``dmu = 1``, a zero
-    backward pass. With ``extra [M, T, nu]``, the carry holds zero trajectories of
-    their shapes and ``fixed`` their zero gains.
+    backward pass. With ``extra_members``, the carry holds zero trajectories of their
+    shapes (:func:`jax.eval_shape` of the function on the first carry).
     """
     T, nu, nx = U.shape[0], problem.nu, x0.shape[0]
     dtype = x0.dtype
@@ -581,6 +720,7 @@ def _initial_state(
         upper=problem.u_upper.astype(dtype),
         alphas=jnp.asarray(params.alphas, dtype),
         zeros_bp=_zeros_backward_pass(T, nu, nx, dtype),
+        extra_members=extra_members,
     )
     U = clip_plan(problem, U, dtype)
     traj = rollout(problem, x0, U) if nominal is None else nominal
@@ -598,26 +738,27 @@ def _initial_state(
         bp=fixed.zeros_bp,
         expected_reduction=jnp.zeros((), dtype),
         traj=traj,
+        policy=FeedbackPolicy(
+            U=U, X=traj.X, K=fixed.zeros_bp.K, k=fixed.zeros_bp.k, valid=jnp.zeros((), bool)
+        ),
+        passes=jnp.zeros((), jnp.int32),
+        alpha=jnp.zeros((), dtype),
     )
-    if extra is None:
+    if extra_members is None:
         return init, fixed
+    M = jax.eval_shape(extra_members, U, fixed.zeros_bp).U.shape[0]
     # The shapes of one rollout, with a leading M (tracing the batch would batch the
     # loop body once more, only for its shapes).
     init = init._replace(
         extra=jax.tree.map(
-            lambda a: jnp.zeros((extra.shape[0], *a.shape), a.dtype),
-            jax.eval_shape(lambda: rollout(problem, x0, extra[0])),
+            lambda a: jnp.zeros((M, *a.shape), a.dtype),
+            jax.eval_shape(lambda: rollout(problem, x0, U)),
         )
-    )
-    # Open-loop members of the forward-pass batch: zero gains, no step.
-    fixed = fixed._replace(
-        extra=extra,
-        zeros_K=jnp.zeros((extra.shape[0], T, nu, nx), dtype),
-        zeros_k=jnp.zeros((extra.shape[0], T, nu), dtype),
     )
     return init, fixed
 
 
+@precise
 def solve(
     problem: Problem | Task,
     x0: jax.Array,
@@ -626,6 +767,7 @@ def solve(
     extra: jax.Array | None = None,
     nominal: Trajectory | None = None,
     nominal_reused: jax.Array | bool = False,
+    extra_members: Callable[[jax.Array, lqr.BackwardPass], ExtraMembers] | None = None,
 ) -> ILQGResult:
     """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
 
@@ -643,6 +785,12 @@ def solve(
         ``len(alphas) + M`` (or ``1 + M``) rollouts instead of two
         sequential batches; their trajectories are ``result.extra``. (With
         ``iterations > 1`` every iteration rolls them out again; the last one is kept.)
+      extra_members: instead of ``extra``, a function ``(U_nominal [T, nu], bp) ->``
+        :class:`ExtraMembers` of each iteration's nominal plan and backward pass
+        (:class:`~into_jax.lqr.BackwardPass`): rollouts under iLQG's own feedback (e.g.
+        samples around its local policy) that join the line search's batch, so they
+        cost no pass over the horizon of their own; their trajectories are
+        ``result.extra``.
       nominal: the trajectory of the warm start (of ``U`` clipped, from ``x0``), where the
         caller has it (:func:`nominal_trajectory`); ``None``: rolled out here.
       nominal_reused: recorded as ``result.nominal_reused`` (whether ``nominal`` was
@@ -661,12 +809,16 @@ def solve(
     problem = as_problem(problem)
     _check_inputs(problem, x0, U, params)
     if extra is not None:
+        if extra_members is not None:
+            raise ValueError("extra: pass either extra or extra_members, not both")
         extra = jnp.asarray(extra, x0.dtype)
         if extra.ndim != 3 or extra.shape[1:] != U.shape:
             raise ValueError(
                 f"extra: expected plans of shape (M, {U.shape[0]}, {U.shape[1]}), got {extra.shape}"
             )
-    init, fixed = _initial_state(problem, x0, U, params, extra, nominal)
+        members = open_loop_members(extra, x0.shape[0])
+        extra_members = lambda U_nominal, bp: members  # noqa: E731
+    init, fixed = _initial_state(problem, x0, U, params, extra_members, nominal)
     s = jax.lax.while_loop(
         lambda s: (s.it < params.iterations) & ~s.done,
         lambda s: _iteration(problem, s, fixed, params),
@@ -693,6 +845,9 @@ def solve(
         nominal=init.traj,
         extra=s.extra,
         nominal_reused=jnp.asarray(nominal_reused, bool),
+        policy=s.policy,
+        backward_passes=s.passes,
+        alpha=s.alpha,
     )
 
 
@@ -747,6 +902,8 @@ class ILQGInfo(NamedTuple):
     backward_pass_ok: jax.Array
     nonfinite: jax.Array
     nominal_reused: jax.Array | bool = False
+    backward_passes: jax.Array | int = 0
+    alpha: jax.Array | float = 0.0
 
     @property
     def guard(self) -> jax.Array:
@@ -764,6 +921,8 @@ class ILQGInfo(NamedTuple):
             backward_pass_ok=r.backward_pass_ok,
             nonfinite=r.nonfinite,
             nominal_reused=r.nominal_reused,
+            backward_passes=r.backward_passes,
+            alpha=r.alpha,
         )
 
 
@@ -782,6 +941,7 @@ def ilqg(task: Task, *, reuse_nominal: bool = True, **hyperparameters) -> Contro
     if not isinstance(reuse_nominal, bool):
         raise TypeError(f"reuse_nominal: expected a bool, got {reuse_nominal!r}")
 
+    @precise
     def step(state: PlanState, x: jax.Array, key: jax.Array):
         del key  # deterministic
         task.check_state(x)

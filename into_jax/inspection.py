@@ -115,5 +115,5 @@ def reweight(
         log_weights=logw,
         weights=w,
         ess=weights.effective_sample_size(w),
-        U=jnp.einsum("k,ktu->tu", w, samples.V),
+        U=sampler.one_hot_mean(w, samples.V),
     )

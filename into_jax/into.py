@@ -51,6 +51,7 @@ def into(
     kl_ratio: float = 1.0,
     beta_ess_target: float | None = None,
     proposal_share: float = 0.0,
+    proposal_feedback: bool = True,
     polish: bool = False,
     ilqg: ILQGParams | None = None,
 ) -> dict:
@@ -78,8 +79,11 @@ def into(
       kl_ratio, beta_ess_target: the targets of those rules.
       proposal_share: the share of the noisy samples drawn from iLQG's distribution
         ``N(u_iLQG, beta Quu^-1)`` (weights corrected for the mixture), in ``[0, 1)``.
+      proposal_feedback: those samples follow iLQG's feedback policy (closed loop,
+        rolled out in the line search's batch: the default) or are open-loop draws
+        around ``u_iLQG`` (``False``: one more pass over the horizon).
       polish: run iLQG from the sampler's plan and keep it where it lowers ``S``.
-      (These six are beyond the paper; :func:`into_jax.sampling.sampler_controller`.)
+      (These seven are beyond the paper; :func:`into_jax.sampling.sampler_controller`.)
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
@@ -100,5 +104,6 @@ def into(
         kl_ratio=kl_ratio,
         beta_ess_target=beta_ess_target,
         proposal_share=proposal_share,
+        proposal_feedback=proposal_feedback,
         polish=polish,
     )

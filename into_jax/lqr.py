@@ -33,6 +33,7 @@ import jax.numpy as jnp
 
 from into_jax import small_linalg
 from into_jax.derivatives import CostDerivatives
+from into_jax.precision import precise
 
 BOX_QP_ITERATIONS = 8
 
@@ -203,6 +204,7 @@ def _box_qp(H, g, lower, upper, x0, unroll="auto"):
     return x, free, _masked_cholesky(H, free), iterations
 
 
+@precise
 def backward_pass(
     A: jax.Array,
     B: jax.Array,

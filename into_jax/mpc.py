@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from into_jax.controller import Controller
+from into_jax.precision import precise
 from into_jax.task import Task
 
 
@@ -199,6 +200,7 @@ def make_mpc_step(
             f"compiler_options: expected a dict or None, got {type(compiler_options).__name__}"
         )
 
+    @precise
     def mpc_step(state, x, key):
         u, state, info = controller.step(state, x, key)
         return u, state, info, task.step(x, u)
@@ -262,6 +264,7 @@ def _initial_carry(
     )
 
 
+@precise
 def _episode_loop(
     task: Task, controller: Controller, N: int, carry: _EpisodeCarry
 ) -> EpisodeResult:

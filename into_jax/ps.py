@@ -37,6 +37,7 @@ def ps(
     noise_sigma: Any = 0.25,
     use_ilqg: bool = False,
     proposal_share: float = 0.0,
+    proposal_feedback: bool = True,
     beta: float = 1.0,
     ilqg: ILQGParams | None = None,
 ) -> dict:
@@ -50,7 +51,8 @@ def ps(
       use_ilqg: run iLQG first and make ``u_iLQG`` a candidate (iLQG + best-of-K).
       proposal_share: with ``use_ilqg``, that share of the noisy samples is drawn from
         iLQG's distribution ``N(u_iLQG, beta Quu^-1)`` (as InTO's ``proposal_share``):
-        the best-of-K control for InTO's mixture proposal.
+        the best-of-K control for InTO's mixture proposal (``proposal_feedback`` as
+        InTO's: under iLQG's feedback policy by default).
       beta: the scale of that distribution's covariance (``> 0``).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults; used with
         ``use_ilqg``).
@@ -64,6 +66,7 @@ def ps(
         candidates=True,
         greedy=True,
         proposal_share=proposal_share,
+        proposal_feedback=proposal_feedback,
         beta=beta,
         ilqg=ilqg,
     )

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from into_jax.precision import precise
 from into_jax.problem import Problem, as_problem
 from into_jax.task import Task
 
@@ -49,6 +50,7 @@ class Trajectory(NamedTuple):
         return self.smooth_cost + jnp.sum(self.contact_costs, axis=-1)
 
 
+@precise
 def simulate(
     task: Task | Problem,
     x0: jax.Array,
@@ -97,6 +99,7 @@ def rollout_batch(task: Task | Problem, x0: jax.Array, U: jax.Array) -> Trajecto
     return jax.vmap(rollout, in_axes=(None, 0, 0))(task, batched_start(x0, U.shape[0]), U)
 
 
+@precise
 def shift_rollout(
     task: Task | Problem, x0: jax.Array, U: jax.Array, previous: Trajectory, reuse
 ) -> Trajectory:

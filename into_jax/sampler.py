@@ -59,6 +59,7 @@ from into_jax.checks import (
     check_positive,
     is_traced,
 )
+from into_jax.precision import precise
 from into_jax.rollout import rollout_batch
 from into_jax.task import Task
 from into_jax.weights import (
@@ -247,7 +248,8 @@ class ILQGProposal(NamedTuple):
     """``C = N(u_c, beta Quu_t^-1)`` per time step, factorised.
 
     Attributes:
-      mean: ``u_c`` ``[T, nu]``.
+      mean: ``u_c`` ``[T, nu]``, or one mean per sample ``[K, T, nu]`` (the samples of
+        iLQG's feedback policy: its mean along each sample's own states).
       chol: lower Cholesky factors ``L_t`` of ``Quu_t`` (at ``beta = 1``) with
         ``Quu_t = L_t L_t'``: ``[T, nu, nu]``; the identity where ``valid`` is false.
       beta: the scale of the covariance ``beta Quu^-1``: ``[]``.
@@ -305,17 +307,24 @@ def _solve_lower_transposed(L: jax.Array, z: jax.Array) -> jax.Array:
     return jnp.stack(x, axis=-1)
 
 
+def ilqg_noise(key: jax.Array, chol: jax.Array, beta: jax.Array, num_samples: int) -> jax.Array:
+    """``sqrt(beta) L_t^-T z``, ``z ~ N(0, I)``: ``[num_samples, T, nu]`` of
+    ``N(0, beta Quu_t^-1)`` per step, for ``chol = L [T, nu, nu]`` with ``Quu_t = L_t L_t'``
+    (``Cov(L_t^-T z) = (L_t L_t')^-1``)."""
+    z = jax.random.normal(key, (num_samples, *chol.shape[:-1]), chol.dtype)
+    x = _solve_lower_transposed(chol, z)
+    return jnp.sqrt(jnp.asarray(beta, z.dtype)) * x
+
+
 def sample_ilqg(key: jax.Array, proposal: ILQGProposal, num_samples: int) -> jax.Array:
     """``V = u_c + sqrt(beta) L_t^-T z``, ``z ~ N(0, I)``: ``[num_samples, T, nu]``, unclipped.
 
-    With ``Quu_t = L_t L_t'``, ``Cov(L_t^-T z) = (L_t L_t')^-1 = Quu_t^-1``, so each step
-    is ``N(u_c,t, beta Quu_t^-1)``: narrow where iLQG is confident. Where the proposal
-    is invalid the draws are meaningless (identity factors); :func:`sample_mixture`
-    replaces them by draws from ``q``.
+    Each step is ``N(u_c,t, beta Quu_t^-1)`` (:func:`ilqg_noise`): narrow where iLQG is
+    confident. Where the proposal is invalid the draws are meaningless (identity
+    factors); :func:`sample_mixture` replaces them by draws from ``q``.
     """
-    z = jax.random.normal(key, (num_samples, *proposal.mean.shape), proposal.mean.dtype)
-    x = _solve_lower_transposed(proposal.chol.astype(z.dtype), z)
-    return proposal.mean + jnp.sqrt(proposal.beta).astype(z.dtype) * x
+    chol = proposal.chol.astype(proposal.mean.dtype)
+    return proposal.mean + ilqg_noise(key, chol, proposal.beta, num_samples)
 
 
 def split_mixture(num_noisy: int, share: float) -> tuple[int, int, float]:
@@ -692,11 +701,36 @@ def decide(
     )
 
 
+def one_hot_mean(w: jax.Array, V: jax.Array) -> jax.Array:
+    """The weighted mean ``sum_i w_i V_i`` of ``V [K, T, nu]`` by ``w [K]``: ``[T, nu]``;
+    the heaviest sample itself where its weight is within two float epsilons of 1.
+
+    One-hot to the float's precision: the mean then differs from ``V_j`` by at most
+    ``2 eps max_i |V_i - V_j|``, the rounding of the sum itself, but the sum of the
+    others' tiny products still moves ``V_j``'s exact zeros (a shifted plan's last
+    control). Taking ``V_j`` makes the plan a rolled-out sample bit for bit, so its
+    trajectory is known (:attr:`into_jax.controller.Prediction`, ``reuse_nominal``).
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from into_jax.sampler import one_hot_mean
+      >>> V = jnp.array([[[0.0]], [[1.0]]])
+      >>> float(one_hot_mean(jnp.array([1.0, 1e-30]), V)[0, 0])
+      0.0
+      >>> float(one_hot_mean(jnp.array([0.75, 0.25]), V)[0, 0])
+      0.25
+    """
+    mean = jnp.einsum("k,ktu->tu", w, V)
+    j = jnp.argmax(w)
+    eps = jnp.finfo(V.dtype).eps
+    return jnp.where(w[j] >= 1 - 2 * eps, V[j], mean)
+
+
 class SampleStep(NamedTuple):
     """One sampler update.
 
     Attributes:
-      U: the weighted mean ``sum_i w_i V_i``: ``[T, nu]``.
+      U: the weighted mean ``sum_i w_i V_i``: ``[T, nu]`` (:func:`one_hot_mean`).
       V: samples ``[K, T, nu]``. costs: inference costs ``S(V_i)``: ``[K]`` (the row
         sums where per-step costs were given).
       log_weights, weights: ``[K]``. ess: effective sample size.
@@ -730,6 +764,7 @@ class SampleStep(NamedTuple):
     decision: Decision | None = None
 
 
+@precise
 def weigh(
     S: jax.Array,
     V: jax.Array,
@@ -894,7 +929,7 @@ def weigh(
         logw = term + prior
 
     w, valid = normalize(logw)
-    U = jnp.einsum("k,ktu->tu", w, V)
+    U = one_hot_mean(w, V)
     valid = valid & jnp.all(jnp.isfinite(U))
     excluded = jnp.sum(~jnp.isfinite(logw)).astype(jnp.int32)
     return SampleStep(

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from into_jax import ilqg as ilqg_lib
-from into_jax import sampler, small_linalg
+from into_jax import lqr, sampler, small_linalg
 from into_jax.checks import (
     check_beta_max_factor,
     check_choice,
@@ -45,7 +45,8 @@ from into_jax.checks import (
 )
 from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.mixing import agreement_mixing
-from into_jax.rollout import rollout_batch
+from into_jax.precision import precise
+from into_jax.rollout import batched_start, rollout_batch, rollout_feedback
 from into_jax.task import Task
 
 
@@ -166,22 +167,30 @@ def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
     ``covariance``: ``"quu"``, ``"schur"``, or a traced bool (``True``: ``"schur"``),
     for which both forms are computed and one is selected.
     """
+    return _precision(result.Quu, result.Qux, result.Qxx, result.backward_pass_ok, beta, covariance)
+
+
+def _precision(Quu, Qux, Qxx, ok, beta, covariance):
+    """:func:`ilqg_precision` from a backward pass's ``Quu [T, nu, nu]``, ``Qux [T, nu,
+    nx]``, ``Qxx [T, nx, nx]`` and its success ``ok``."""
     if is_traced(covariance):
-        (h_q, ok_q), (h_s, ok_s) = (ilqg_precision(result, beta, c) for c in ("quu", "schur"))
+        (h_q, ok_q), (h_s, ok_s) = (
+            _precision(Quu, Qux, Qxx, ok, beta, c) for c in ("quu", "schur")
+        )
         schur = jnp.asarray(covariance, bool)
         return jnp.where(schur, h_s, h_q), jnp.where(schur, ok_s, ok_q)
-    H = result.Quu
+    H = Quu
     if covariance == "schur":
-        nx = result.Qxx.shape[-1]
+        nx = Qxx.shape[-1]
         # A small ridge keeps the solve defined where lxx is singular (zero Q entries).
-        ridge = 1e-6 * (1.0 + jnp.trace(result.Qxx, axis1=-2, axis2=-1) / nx)
-        Qxx = result.Qxx + ridge[:, None, None] * jnp.eye(nx, dtype=H.dtype)
-        Qxu = jnp.swapaxes(result.Qux, -1, -2)
-        H = H - result.Qux @ jnp.linalg.solve(Qxx, Qxu)
+        ridge = 1e-6 * (1.0 + jnp.trace(Qxx, axis1=-2, axis2=-1) / nx)
+        Qxx = Qxx + ridge[:, None, None] * jnp.eye(nx, dtype=H.dtype)
+        Qxu = jnp.swapaxes(Qux, -1, -2)
+        H = H - Qux @ jnp.linalg.solve(Qxx, Qxu)
     H = 0.5 * (H + jnp.swapaxes(H, -1, -2))
     # Unrolled for nu <= 4: no LAPACK call (into_jax.small_linalg; docs/PERF.md).
     pd = jnp.all(jnp.isfinite(small_linalg.cholesky(H)))
-    return H / beta, pd & result.backward_pass_ok
+    return H / beta, pd & ok
 
 
 def ilqg_config(
@@ -276,6 +285,7 @@ class _Config(NamedTuple):
     polish_on: Any
     share: Any
     share_maybe: bool
+    feedback_c: bool
     temperature: str
     beta_rule: str
     kl_ratio: Any
@@ -401,7 +411,7 @@ def _configure(task: Task, kw: dict) -> _Config:
     )
     num_candidates = (1 + int(ilqg_maybe)) if candidates_maybe else 0
     _check_counts(num_samples, num_active, num_candidates, greedy_on)
-    for name in ("merge_rollouts", "reuse_nominal"):
+    for name in ("merge_rollouts", "reuse_nominal", "proposal_feedback"):
         if not isinstance(kw[name], bool):
             raise TypeError(f"{name}: expected a bool, got {kw[name]!r}")
     return _Config(
@@ -426,6 +436,7 @@ def _configure(task: Task, kw: dict) -> _Config:
         polish_on=polish_on,
         share=share,
         share_maybe=share_maybe,
+        feedback_c=kw["proposal_feedback"],
         temperature=temperature,
         beta_rule=beta_rule,
         kl_ratio=kl_ratio,
@@ -433,8 +444,12 @@ def _configure(task: Task, kw: dict) -> _Config:
         k_on=k_on,
         # Samples around the previous plan do not depend on iLQG: they join its line
         # search in one batched rollout (one sequential pass over the horizon, not two).
-        # Samples from C (proposal_share > 0) depend on iLQG too.
-        merged=kw["merge_rollouts"] and ilqg_maybe and not around_maybe and not share_maybe,
+        # Samples from C under iLQG's feedback policy need only its backward pass, so
+        # they join too; open-loop samples around u_iLQG wait for the line search.
+        merged=kw["merge_rollouts"]
+        and ilqg_maybe
+        and not around_maybe
+        and (not share_maybe or kw["proposal_feedback"]),
         # Static candidates with a static iLQG take their trajectories from iLQG itself
         # (no rollout); otherwise every slot is rolled out and the candidates' rows are
         # replaced where they are used.
@@ -466,7 +481,8 @@ def _ilqg_stage(task, cfg: _Config, state, x, U_prev, extra) -> _ILQGStage:
     if state.prediction is not None:
         traj, reused = ilqg_lib.nominal_trajectory(task, x, U_prev, state.prediction)
         nominal = dict(nominal=traj, nominal_reused=reused)
-    result = ilqg_lib.solve(task, x, U_prev, cfg.params, extra=extra, **nominal)
+    members = {"extra_members" if callable(extra) else "extra": extra}
+    result = ilqg_lib.solve(task, x, U_prev, cfg.params, **members, **nominal)
     hessian_c, valid_c = ilqg_precision(result, 1.0, cfg.covariance)
     info = ilqg_lib.ILQGInfo.of(result)
     if cfg.ilqg_on is not True:  # a variant without iLQG reports none of its guards
@@ -495,7 +511,7 @@ def _candidate_trajectories(cfg: _Config, trajs, result):
     trajectories (the nominal, ``u_iLQG``) where iLQG ran and the samples joined its
     line search, as a variant's own program takes them."""
     use = _and(_and(cfg.candidates_on, cfg.ilqg_on), _not(cfg.around_on))
-    if is_traced(cfg.share):  # a variant with C samples rolls its own (unmerged)
+    if is_traced(cfg.share) and not cfg.feedback_c:  # open-loop C samples roll their own
         use = _and(use, jnp.asarray(cfg.share) <= 0)
     if use is False:
         return trajs
@@ -515,8 +531,15 @@ class _Draw(NamedTuple):
     proposal: sampler.ILQGProposal | None
 
 
-def _draw_plan(cfg: _Config, stage: _ILQGStage, beta) -> _Draw:
-    """Which slots are candidates, samples from ``q`` and samples from ``C``.
+# The step size of the samples from C under iLQG's feedback policy: the Newton step, whose
+# control given the state x is the minimiser of iLQG's quadratic model of Q, the model
+# whose curvature Quu is C's precision (docs/DESIGN.md, "The mixture proposal").
+C_ALPHA = 1.0
+
+
+def _slot_kinds(cfg: _Config, c_valid) -> tuple[jax.Array, Any]:
+    """``(kinds [K], share)``: which slots are candidates, samples from ``q`` and
+    samples from ``C``, given whether ``C`` is valid (``[]`` bool).
 
     Slot 0 is the previous-plan candidate and slot 1 the ``u_iLQG`` candidate where
     enabled; of the other active slots, the last ``num_c = floor(s * num_noisy)``
@@ -528,14 +551,12 @@ def _draw_plan(cfg: _Config, stage: _ILQGStage, beta) -> _Draw:
     ilqg_cand = _and(cand, cfg.ilqg_on) if cfg.ilqg_maybe else False
     slots = jnp.arange(K)
     kinds = jnp.full((K,), sampler.KIND_Q, jnp.int32)
-    share, proposal = 0.0, None
+    share = 0.0
     if cfg.share_maybe:
-        result = stage.result
-        proposal = sampler.ilqg_proposal(result.U, stage.hessian_c, beta)
         n_noisy = n_active - jnp.asarray(cand, jnp.int32) - jnp.asarray(ilqg_cand, jnp.int32)
         num_c = jnp.floor(jnp.asarray(cfg.share, jnp.float32) * n_noisy + 1e-6).astype(jnp.int32)
         num_c = jnp.clip(num_c, 0, n_noisy - 1)
-        num_c = jnp.where(proposal.valid & jnp.asarray(cfg.ilqg_on), num_c, 0)
+        num_c = jnp.where(c_valid & jnp.asarray(cfg.ilqg_on), num_c, 0)
         from_c = (slots >= n_active - num_c) & (slots < n_active)
         kinds = jnp.where(from_c, sampler.KIND_C, kinds)
         share = num_c / jnp.maximum(n_noisy, 1)
@@ -543,13 +564,85 @@ def _draw_plan(cfg: _Config, stage: _ILQGStage, beta) -> _Draw:
         kinds = kinds.at[0].set(jnp.where(jnp.asarray(cand), sampler.KIND_PREVIOUS, kinds[0]))
     if ilqg_cand is not False:
         kinds = kinds.at[1].set(jnp.where(jnp.asarray(ilqg_cand), sampler.KIND_ILQG, kinds[1]))
+    return kinds, share
+
+
+def _c_factor(cfg: _Config, H: jax.Array, ok, beta) -> tuple[jax.Array, jax.Array]:
+    """``(L, valid)``: the Cholesky factor of C's precision ``H = L L'`` at ``beta = 1``
+    ``[T, nu, nu]`` (the identity where not valid), and whether C is a distribution:
+    ``H`` positive definite, ``ok`` (the backward pass succeeded), ``beta`` finite and
+    positive, iLQG on."""
+    L = small_linalg.cholesky(H)
+    b = jnp.asarray(beta, H.dtype)
+    valid = jnp.all(jnp.isfinite(L)) & ok & jnp.isfinite(b) & (b > 0) & jnp.asarray(cfg.ilqg_on)
+    eye = jnp.broadcast_to(jnp.eye(H.shape[-1], dtype=H.dtype), H.shape)
+    return jnp.where(valid, L, eye), valid
+
+
+def _feedback_members(cfg: _Config, key, V: jax.Array, beta):
+    """``(U_nominal, bp) -> ExtraMembers`` of the ``K`` slots ``V [K, T, nu]`` (drawn
+    from ``q``): the slots from C follow iLQG's feedback policy with noise,
+    ``u_t = clip(U_t + e_t + C_ALPHA k_t + K_t (x_t - X_t))``, ``e_t ~ N(0, beta
+    H_t^-1)`` with ``H`` C's precision of that backward pass; every other slot is its
+    open-loop plan. The C slots take their draws in order (``fold_in(key, 1)``, the
+    first C slot the first draw), as the open-loop C samples do."""
+    K = V.shape[0]
+
+    def members(U_nominal, bp):
+        H, ok = _precision(bp.Quu, bp.Qux, bp.Qxx, bp.success, 1.0, cfg.covariance)
+        L, valid = _c_factor(cfg, H, ok, beta)
+        kinds, _ = _slot_kinds(cfg, valid)
+        from_c = kinds == sampler.KIND_C
+        e = sampler.ilqg_noise(jax.random.fold_in(key, 1), L.astype(V.dtype), beta, K)
+        e = e[jnp.clip(jnp.arange(K) - jnp.argmax(from_c), 0, K - 1)]
+        c = from_c[:, None, None]
+        zero = ilqg_lib.open_loop_members(V, bp.K.shape[-1])
+        return ilqg_lib.ExtraMembers(
+            U=jnp.where(c, U_nominal + e, V),
+            K=jnp.where(c[..., None], bp.K, zero.K),
+            k=jnp.where(c, bp.k, zero.k),
+            alpha=jnp.where(from_c, jnp.asarray(C_ALPHA, V.dtype), zero.alpha),
+        )
+
+    return members
+
+
+def _sliced(members: Callable, first: int) -> Callable:
+    """``members`` without its first ``first`` slots (the candidates iLQG rolls out itself)."""
+    return lambda U_nominal, bp: jax.tree.map(lambda a: a[first:], members(U_nominal, bp))
+
+
+def _draw_plan(cfg: _Config, stage: _ILQGStage, beta, X: jax.Array | None = None) -> _Draw:
+    """The slots' kinds (:func:`_slot_kinds`) and the proposal ``C`` the weights use.
+
+    Open loop (``proposal_feedback=False``): ``C = N(u_iLQG, beta H^-1)``. Under
+    iLQG's feedback policy: C's mean for each sample is the policy's control along
+    that sample's own states ``X [K, T+1, nx]`` (:func:`into_jax.ilqg.policy_controls`),
+    valid where the last backward pass succeeded."""
+    if not cfg.share_maybe:
+        return _Draw(kinds=_slot_kinds(cfg, False)[0], share=0.0, proposal=None)
+    result = stage.result
+    if cfg.feedback_c:
+        L, valid = _c_factor(cfg, stage.hessian_c, stage.valid_c & result.policy.valid, beta)
+        b = jnp.asarray(beta, L.dtype)
+        proposal = sampler.ILQGProposal(
+            mean=ilqg_lib.policy_controls(result.policy, X, C_ALPHA),
+            chol=L,
+            beta=jnp.where(valid, b, jnp.ones_like(b)),
+            valid=valid,
+        )
+    else:
+        proposal = sampler.ilqg_proposal(result.U, stage.hessian_c, beta)
+    kinds, share = _slot_kinds(cfg, proposal.valid)
     return _Draw(kinds=kinds, share=share, proposal=proposal)
 
 
-def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merged, draw: _Draw):
-    """The samples ``V [K, T, nu]``, their sampling mean and their trajectories."""
+def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merged):
+    """The samples ``V [K, T, nu]``, their sampling mean, their trajectories and how
+    the slots were filled (:class:`_Draw`)."""
     result = stage.result
     U_ilqg = None if result is None else result.U
+    feedback = cfg.share_maybe and cfg.feedback_c
     if cfg.merged:  # rolled out in iLQG's line-search batch
         V = _insert_candidates(task, cfg, V_merged, U_prev, U_ilqg)
         if cfg.static_candidates:  # iLQG's own trajectories of U_prev and u_iLQG
@@ -557,29 +650,55 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
             trajs = jax.tree.map(lambda c, r: jnp.concatenate([c, r]), cands, result.extra)
         else:
             trajs = _candidate_trajectories(cfg, result.extra, result)
-        return V, U_prev, trajs
+        draw = _draw_plan(cfg, stage, cfg.beta, trajs.X)
+        if feedback:  # the C slots' controls are what the feedback policy applied
+            V = jnp.where((draw.kinds == sampler.KIND_C)[:, None, None], trajs.U, V)
+        return V, U_prev, trajs, draw
     if result is None:
         U_m = U_prev
     else:
         U_m = _select(_and(cfg.around_on, cfg.ilqg_on), U_ilqg, U_prev)
     V = sampler.sample_controls(key, U_m, cfg.noise, cfg.num_samples, task)
-    if draw.proposal is not None:
-        # The C slots take C's draws in order (the first C slot its first draw).
-        K = cfg.num_samples
-        from_c = draw.kinds == sampler.KIND_C
-        first = jnp.argmax(from_c)
-        V_c = sampler.sample_ilqg(jax.random.fold_in(key, 1), draw.proposal, K)
-        V_c = task.clip_controls(V_c.astype(V.dtype))[jnp.clip(jnp.arange(K) - first, 0, K - 1)]
-        V = jnp.where(from_c[:, None, None], V_c, V)
-    V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
-    trajs = rollout_batch(task, x, V)
-    traced_merge = (cfg.around_maybe and cfg.around_on is not True) or is_traced(cfg.share)
+    if feedback:
+        V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
+        policy = result.policy
+        bp = lqr.BackwardPass(
+            k=policy.k,
+            K=policy.K,
+            Quu=result.Quu,
+            Qux=result.Qux,
+            Qxx=result.Qxx,
+            free=jnp.ones(policy.k.shape, bool),
+            expected=jnp.zeros(2, V.dtype),
+            success=policy.valid,
+        )
+        m = _feedback_members(cfg, key, V, cfg.beta)(policy.U, bp)
+        trajs = jax.vmap(rollout_feedback, in_axes=(None, 0, 0, None, 0, 0, 0))(
+            task, batched_start(x, V.shape[0]), m.U, policy.X, m.K, m.k, m.alpha
+        )
+        draw = _draw_plan(cfg, stage, cfg.beta, trajs.X)
+        V = jnp.where((draw.kinds == sampler.KIND_C)[:, None, None], trajs.U, V)
+    else:
+        draw = _draw_plan(cfg, stage, cfg.beta)
+        if draw.proposal is not None:
+            # The C slots take C's draws in order (the first C slot its first draw).
+            K = cfg.num_samples
+            from_c = draw.kinds == sampler.KIND_C
+            first = jnp.argmax(from_c)
+            V_c = sampler.sample_ilqg(jax.random.fold_in(key, 1), draw.proposal, K)
+            V_c = task.clip_controls(V_c.astype(V.dtype))[jnp.clip(jnp.arange(K) - first, 0, K - 1)]
+            V = jnp.where(from_c[:, None, None], V_c, V)
+        V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
+        trajs = rollout_batch(task, x, V)
+    traced_merge = (cfg.around_maybe and cfg.around_on is not True) or (
+        is_traced(cfg.share) and not cfg.feedback_c
+    )
     if traced_merge and cfg.merge_rollouts and result is not None:
         # A traced sample_around or proposal_share: a variant whose own program merges
         # its samples into iLQG's line search takes its candidates' trajectories from
         # iLQG, as that program does.
         trajs = _candidate_trajectories(cfg, trajs, result)
-    return V, U_m, trajs
+    return V, U_m, trajs, draw
 
 
 def _choices(value: Any, pair: tuple[str, str]) -> list[tuple[str, Any]]:
@@ -728,6 +847,7 @@ def sampler_controller(
     kl_ratio: float = 1.0,
     beta_ess_target: float | None = None,
     proposal_share: float = 0.0,
+    proposal_feedback: bool = True,
     polish: bool = False,
     ilqg: ilqg_lib.ILQGParams | None = None,
     ess_target: float | None = None,
@@ -777,6 +897,13 @@ def sampler_controller(
       iLQG's distribution ``C = N(u_iLQG, beta Quu^-1)`` itself (narrow where iLQG is
       confident), and every sample is weighted against the mixture ``(1-s) q + s C``
       (defensive importance sampling, :func:`sampler.mixture_correction`).
+      ``proposal_feedback=True`` (the default): each sample from ``C`` follows iLQG's
+      local feedback policy with ``N(0, beta Quu_t^-1)`` noise, ``u_t = clip(U_t + e_t +
+      k_t + K_t (x_t - X_t))`` (the Newton step: given ``x_t``, ``C``'s mean is the
+      minimiser of iLQG's quadratic model), so it needs only the backward pass and
+      rolls out in the line search's batch; its density is evaluated along each
+      sample's own states. ``False``: open-loop draws around ``u_iLQG``, rolled out
+      after the line search (one more pass over the horizon).
     * ``polish=True``: iLQG from the sampler's plan, kept where it lowers ``S``.
 
     Traced settings: ``lambda_``, ``beta``, ``k``, a scalar ``noise_sigma`` and
@@ -800,6 +927,7 @@ def sampler_controller(
     """
     cfg = _configure(task, dict(locals()))
 
+    @precise
     def explain(state: PlanState, x: jax.Array, key: jax.Array) -> StepSamples:
         task.check_state(x)
         task.check_plan(state.U, "state.U")
@@ -809,10 +937,12 @@ def sampler_controller(
             V_merged = sampler.sample_controls(key, U_prev, cfg.noise, cfg.num_samples, task)
             if not cfg.static_candidates:  # every slot joins the line search
                 V_merged = _insert_candidates(task, cfg, V_merged, U_prev, None)
-            extra = V_merged[2:] if cfg.static_candidates else V_merged
+            first = 2 if cfg.static_candidates else 0
+            extra = V_merged[first:]
+            if cfg.share_maybe:  # the samples from C follow iLQG's feedback policy
+                extra = _sliced(_feedback_members(cfg, key, V_merged, cfg.beta), first)
         stage = _ilqg_stage(task, cfg, state, x, U_prev, extra)
-        draw = _draw_plan(cfg, stage, cfg.beta)
-        V, U_m, trajs = _samples_stage(task, cfg, x, key, U_prev, stage, V_merged, draw)
+        V, U_m, trajs, draw = _samples_stage(task, cfg, x, key, U_prev, stage, V_merged)
         # Sample i's trajectory is trajs[i], whichever way (merged, candidates) it came.
         chex.assert_shape(V, (cfg.num_samples, task.horizon, task.nu))
         chex.assert_shape(trajs.U, V.shape)

@@ -35,6 +35,7 @@ from mujoco import mjx
 
 from into_jax import dynamics
 from into_jax.checks import check_numbers
+from into_jax.precision import precise
 from into_jax.problem import Problem
 
 RunningCost = Callable[[jax.Array, jax.Array], jax.Array]
@@ -378,6 +379,7 @@ class Task:
         _check_bool_fn(self.failure, "failure", "features[0] < 0.0", x, f)
 
     # Dynamics -----------------------------------------------------------------
+    @precise
     def _physics_step(self, x: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
         x_next, data = dynamics.control_step(
             self.model, self.template, self.layout, self.n_substeps, x, u, self._physics

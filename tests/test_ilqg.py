@@ -319,6 +319,9 @@ def test_ilqg_guards_nan_warm_start_and_state(cartpole_solve):
         (dict(mu_factor=1.0), "mu_factor"),
         (dict(alphas=(1.0, 2.0)), "alphas"),
         (dict(box_qp_unroll=0), "box_qp_unroll"),
+        (dict(mu_ladder=0), "mu_ladder"),
+        (dict(mu_ladder=True), "mu_ladder"),
+        (dict(mu_ladder="fast"), "mu_ladder"),
     ],
 )
 def test_ilqg_params_validation(kwargs, match):
@@ -389,3 +392,36 @@ def test_make_params_checks_numbers_without_converting_strings(key):
         ilqg.make_params(z_min=float("nan"))
     with pytest.raises(TypeError, match="alphas"):
         ilqg.make_params(alphas=["1.0"])
+
+
+def test_mu_ladder_gives_the_schedule_of_trying_one_after_another_x64():
+    """The ``mu`` retries batched (``mu_ladder=n``) against one after another
+    (``mu_ladder=1``): the same pass, ``mu``, plan and number of tries, where the
+    schedule needs more tries than one batch holds and where it needs fewer."""
+    # Negative control curvature: Quu = luu + B'(Vxx + mu I)B is positive definite only
+    # from a large enough mu, which Tassa's schedule reaches after several retries.
+    with jax.enable_x64(True):
+        A, B = (
+            np.eye(NX) + 0.05 * np.ones((NX, NX)),
+            np.ones((NX, 1)) * np.array([[1.0], [0.5], [0.2]]),
+        )
+        problem = linear_problem(A, B, np.eye(NX), -0.3 * np.eye(1), np.eye(NX))
+        x0, U0 = jnp.asarray(X0_L), jnp.zeros((TL, 1))
+
+        def run(ladder, mu_init):
+            p = ilqg.make_params(mu_init=mu_init, derivatives="jacfwd", mu_ladder=ladder)
+            return fast_jit(lambda x, U: ilqg.solve(problem, x, U, p))(x0, U0)
+
+        for mu_init in (1e-6, 1e-2):
+            one = run(1, mu_init)
+            assert bool(one.backward_pass_ok)
+            for ladder in (3, 8):
+                many = run(ladder, mu_init)
+                assert int(many.backward_passes) == int(one.backward_passes)
+                np.testing.assert_allclose(many.mu, one.mu, rtol=1e-12, atol=0)
+                np.testing.assert_allclose(many.U, one.U, rtol=1e-10, atol=1e-12)
+                np.testing.assert_allclose(many.Quu, one.Quu, rtol=1e-10, atol=1e-12)
+            if mu_init == 1e-6:  # more tries than a ladder of 3 holds
+                assert int(one.backward_passes) > 3
+    assert ilqg.resolve_mu_ladder("auto") == (1 if jax.default_backend() == "cpu" else 8)
+    assert ilqg.ILQGParams().mu_ladder == 1 and ilqg.resolve_mu_ladder(3) == 3

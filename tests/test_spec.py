@@ -163,14 +163,18 @@ def test_committed_full_tables_keep_their_settings(folder):
             assert now.get("derivatives") == "implicit", key
 
 
-# The defaults of two settings when the committed full tables were made.
-THEN = {"derivatives": "jacfwd", "proposal_share": 0.0}
+# The defaults of the settings that changed since the committed full tables were made.
+THEN = {"derivatives": "jacfwd", "proposal_share": 0.0, "proposal_feedback": False}
+# Since the fresh tables were made: the samples from C were open-loop draws around
+# u_iLQG (now under iLQG's feedback policy, in the line search's batch).
+THEN_FRESH = {"proposal_feedback": False}
 
 
 @pytest.mark.parametrize("folder", ["table_cpu_cartpole_fresh", "table_cpu_finger_fresh"])
-def test_committed_fresh_tables_have_todays_settings(folder):
-    # The tables made under today's defaults: their commands give their records, and
-    # `--resume` on them runs nothing again.
+def test_committed_fresh_tables_keep_their_settings(folder):
+    # The tables of the fresh seeds: with the settings that changed since named as they
+    # were (THEN_FRESH), their commands give their records; with today's defaults the
+    # pairs they concern record the new setting, so `--resume` reruns them.
     from into_jax import methods, tasks
 
     root = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "tables" / folder
@@ -181,5 +185,11 @@ def test_committed_fresh_tables_have_todays_settings(folder):
         assert set(s.get("task_overrides", {})) <= {"episode_steps"}, key  # the finger's 1000
         task = task or tasks.get(s["task"], **s.get("task_overrides", {}))
         assert s["method"] in methods.names(), key
-        eff = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        valid = methods.valid_keys(s["method"])
+        then = {k: v for k, v in THEN_FRESH.items() if k in valid and k not in s["overrides"]}
+        eff = spec.effective_hyperparameters(s["method"], task, {**then, **s["overrides"]})
+        for k in then:
+            eff.pop(k, None)
         assert json.loads(spec.dumps(eff)) == s["effective_hyperparameters"], key
+        now = spec.effective_hyperparameters(s["method"], task, s["overrides"])
+        assert now.get("proposal_feedback", True) is True, key
