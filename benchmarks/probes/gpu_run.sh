@@ -12,6 +12,11 @@
 #   bash benchmarks/probes/gpu_run.sh trace [S] [P]  # on the card: cold compile before/after
 #                                               # (ab_trace)
 #   bash benchmarks/probes/gpu_run.sh rk4 [S]   # on the card: RK4 stages rolled vs unrolled
+#   bash benchmarks/probes/gpu_run.sh steps [S]  # on the card: closed-loop steps at 1, 20, 100
+#                                               # seeds, this tree and .ab/rev_58a9d87
+#                                               # (seed_batching), finger traces
+#   bash benchmarks/probes/gpu_run.sh ladder [S]  # on the card: the same with iLQG's mu
+#                                               # retries batched and not; a cold compile
 #   bash benchmarks/probes/gpu_run.sh cli S NAME RUN-ARGS...  # on the card: `into-bench run
 #                                               # RUN-ARGS --out NAME --resume` for S s;
 #                                               # the folder comes back as $OUT/NAME.tgz and
@@ -34,6 +39,9 @@ prepare)
   # for ab_trace.
   rm -rf .ab/rev_1886822 && mkdir -p .ab/rev_1886822
   git archive 1886822 into_jax tasks | tar x -C .ab/rev_1886822
+  # The package before one batched rollout per InTO step, for steps.
+  rm -rf .ab/rev_58a9d87 && mkdir -p .ab/rev_58a9d87
+  git archive 58a9d87 into_jax tasks | tar x -C .ab/rev_58a9d87
   for n in 2 8; do
     sed "s/^    box_qp_unroll: int | str | None = \"auto\",\$/    box_qp_unroll: int | str | None = $n,/" \
       into_jax/lqr.py > ".ab/lqr_unroll$n.py"
@@ -118,6 +126,53 @@ rk4)
     timeout 120 python3 -m into_jax_benchmarks.probes.compile_probe mpc-step --task cartpole --rk4-stages $s \
       2>&1 | grep -v -i warn | tail -1
   done
+  ;;
+steps)
+  # Closed-loop control steps of S seeds at once (seed_batching): the finger at 1 and 20
+  # seeds on the tree before one batched rollout per step (.ab/rev_58a9d87, from
+  # `prepare`); this tree's InTO step at 1, 20 and 100 seeds on every task, beside the
+  # sampler step (MPPI at InTO's K) at 1 seed; the finger at 20 seeds with XLA's own
+  # matmul precision (TF32 on this card; into_jax.precision). jax.profiler traces of the
+  # finger's InTO step come back in 15 MB parts ($OUT/traces.tgz.part-*: cat them).
+  mkdir -p /tmp/traces
+  log="$OUT/steps.log"
+  # From the old tree's folder: Python puts the working folder first on its path.
+  (cd .ab/rev_58a9d87 && PYTHONPATH=/tmp/site:$OLDPWD timeout 140 python3 -m \
+    into_jax_benchmarks.probes.seed_batching --tasks finger_spinner --methods into \
+    --seeds 1,20 --steps 40 --profile /tmp/traces/old --profile-steps 1 \
+    --out "$OUT/seed_batching_old.json" > "$log" 2>&1)
+  echo "old rc=$?"
+  timeout "${2:-300}" python3 -m into_jax_benchmarks.probes.seed_batching \
+    --tasks cartpole,finger_spinner,push_object,obstacle_avoidance --methods into \
+    --first-seeds-only 'mppi[num_samples=@into]' --seeds 1,20,100 --steps 40 \
+    --compile-workers 12 --profile /tmp/traces/new --profile-only finger_spinner:into \
+    --profile-steps 1 --out "$OUT/seed_batching_new.json" >> "$log" 2>&1
+  echo "new rc=$?"
+  INTO_JAX_MATMUL_PRECISION=default timeout 90 python3 -m into_jax_benchmarks.probes.seed_batching \
+    --tasks finger_spinner --methods into --seeds 20 --steps 40 \
+    --out "$OUT/seed_batching_tf32.json" >> "$log" 2>&1
+  echo "tf32 rc=$?"
+  grep -E 'S=|rc=|x$|Error' "$log" | grep -v -i warn | tail -40
+  tar czf - -C /tmp traces | split -b 15m - "$OUT/traces.tgz.part-"; ls -la "$OUT"
+  ;;
+ladder)
+  # The same closed-loop steps with iLQG's mu retries batched (mu_ladder, the default),
+  # and the finger's without (mu_ladder=1) beside them; then the InTO MPC step of the
+  # finger compiled alone in a cold process (perf.py).
+  log="$OUT/ladder.log"
+  timeout "${2:-280}" python3 -m into_jax_benchmarks.probes.seed_batching \
+    --tasks cartpole,finger_spinner,push_object,obstacle_avoidance --methods into \
+    --first-seeds-only 'mppi[num_samples=@into]' --seeds 1,20,100 --steps 40 \
+    --compile-workers 12 --out "$OUT/seed_batching_ladder.json" > "$log" 2>&1
+  echo "ladder rc=$?"
+  timeout 100 python3 -m into_jax_benchmarks.probes.seed_batching --tasks finger_spinner \
+    --methods 'into[mu_ladder=1]' --seeds 20,100 --steps 40 \
+    --out "$OUT/seed_batching_noladder.json" >> "$log" 2>&1
+  echo "noladder rc=$?"
+  timeout 90 python3 -m into_jax_benchmarks.perf --tasks finger_spinner \
+    --K "" --methods into --repeats 5 --out "$OUT/perf_compile_finger.json" >> "$log" 2>&1
+  echo "perf rc=$?"
+  grep -E 'S=|rc=|x$|Error|mpc step' "$log" | grep -v -i warn | tail -40
   ;;
 cli)
   secs=$2 name=$3
