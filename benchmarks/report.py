@@ -5,6 +5,17 @@ the *successful* episodes of that (task, method): the total running cost and the
 planning time until completion. Where no episode succeeded the paper writes N/A; we
 write ``N/A`` too and give the mean over all episodes in parentheses, so tiny or
 failed runs still show numbers. ``±`` is the standard deviation over episodes.
+
+An episode's **time** is the method's own: its own MPC step's median times its steps
+(``own_planning_time_s``) where the run timed it (``--step-timing-calls``), else its
+episode program's wall time per loop iteration times its steps (``planning_time_s``).
+Where several methods shared that program (``--batch-variants``) the latter is the
+program's, not the method's: such a time is marked "(shared)".
+
+A claim that one method is best, or beats another, reads a **tie** as a tie
+(:func:`versus`): equal success rates, and the 95 % bootstrap interval of the cost
+ratio (paired by seed where both ran the same seeds) holds 1, or the mean costs are
+equal to a relative 1e-6.
 """
 
 from __future__ import annotations
@@ -97,8 +108,8 @@ def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
         ok = [r for r in recs if r.get("success")]
         cost_ok, cost_ok_sd = _mean_std([r.get("cost") for r in ok])
         cost_all, cost_all_sd = _mean_std([r.get("cost") for r in recs])
-        time_ok, time_ok_sd = _mean_std([r.get("planning_time_s") for r in ok])
-        time_all, time_all_sd = _mean_std([r.get("planning_time_s") for r in recs])
+        time_ok, time_ok_sd = _mean_std([episode_time(r) for r in ok])
+        time_all, time_all_sd = _mean_std([episode_time(r) for r in recs])
         out[key] = dict(
             task=key[0],
             label=key[1],
@@ -114,6 +125,8 @@ def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
             time_ok_sd=time_ok_sd,
             time_all=time_all,
             time_all_sd=time_all_sd,
+            time_shared=any(time_is_shared(r) for r in (ok or recs)),
+            compile_shared=any((r.get("batched_variants") or 1) > 1 for r in recs),
             median_step_time_s=_first(recs, "median_step_time_s"),
             compile_time_s=_first(recs, "compile_time_s"),
             num_samples=_first(recs, "num_samples"),
@@ -126,6 +139,24 @@ def summarize(records: Iterable[dict]) -> dict[tuple[str, str], dict[str, Any]]:
             decisions={k: _median_of(recs, k) for k in DECISION_FIELDS},
         )
     return out
+
+
+def episode_time(r: dict) -> float | None:
+    """An episode's planning time: the method's own step's median times its steps where
+    it was timed (``own_planning_time_s``), else its program's share
+    (``planning_time_s``)."""
+    own = r.get("own_planning_time_s")
+    return own if own is not None else r.get("planning_time_s")
+
+
+def time_is_shared(r: dict) -> bool:
+    """:func:`episode_time` is a program's that several methods shared, not the
+    method's own (``planning_time_shared``, or ``batched_variants > 1`` in records
+    that predate that field)."""
+    if r.get("own_planning_time_s") is not None:
+        return False
+    shared = r.get("planning_time_shared")
+    return bool(shared) if shared is not None else (r.get("batched_variants") or 1) > 1
 
 
 # The per-episode fields that say who decided a sampler's steps (runner.weight_diagnostics).
@@ -308,10 +339,14 @@ def _cost_cell(s: dict) -> str:
     return f"N/A (all: {s['cost_all']:.3g} ± {s['cost_all_sd']:.2g})"
 
 
+SHARED = " (shared)"
+
+
 def _time_cell(s: dict) -> str:
+    mark = SHARED if s.get("time_shared") else ""
     if s["successes"]:
-        return f"{s['time_ok']:.3g}"
-    return "N/A" if s["time_all"] is None else f"N/A (all: {s['time_all']:.3g})"
+        return f"{s['time_ok']:.3g}{mark}"
+    return "N/A" if s["time_all"] is None else f"N/A (all: {s['time_all']:.3g}){mark}"
 
 
 def _success_cell(s: dict) -> str:
@@ -413,7 +448,7 @@ def long_table(stats: dict) -> str:
                 _success_cell(s),
                 _time_cell(s),
                 "" if step is None else f"{1e3 * step:.3g}",
-                "" if comp is None else f"{comp:.3g}",
+                "" if comp is None else f"{comp:.3g}" + (SHARED if s["compile_shared"] else ""),
                 str(s["guard_steps"]),
                 *paper,
             ]
@@ -484,23 +519,62 @@ def quick_table(records: Iterable[dict]) -> str:
 # --------------------------------------------------------------------------------------
 HOLDS, FAILS, UNMEASURED = "holds", "does not hold", "not measured"
 PARTIAL = "holds where measured"
+TIES, TIES_PARTIAL = "ties", "ties where measured"
+# Mean costs within this relative difference are equal (float rounding of a sum).
+TIE_RTOL = 1e-6
 
 
-def _verdict(ok: bool, measured: Sequence[str], wanted: Sequence[str]) -> str:
+def _verdict(ok: bool, measured: Sequence[str], wanted: Sequence[str], tie: bool = False) -> str:
     """``ok`` over the measured tasks; a claim about tasks not all measured cannot
-    hold outright (but one counter-example is enough to fail it)."""
+    hold outright (but one counter-example is enough to fail it). ``tie``: ``ok``
+    only because some comparisons were ties (:func:`versus`), none lost."""
     if not ok:
         return FAILS
-    return HOLDS if all(t in measured for t in wanted) else PARTIAL
+    complete = all(t in measured for t in wanted)
+    if tie:
+        return TIES if complete else TIES_PARTIAL
+    return HOLDS if complete else PARTIAL
 
 
-def _better(a: dict, b: dict) -> bool:
-    """``a`` beats ``b``: higher success rate, or equal and lower mean cost."""
+def _row_cost(s: dict) -> float | None:
+    """The cost of a row as the table shows it: over successes, else over all."""
+    return s["cost_ok"] if s["successes"] else s["cost_all"]
+
+
+def versus(a: dict, b: dict) -> tuple[str, dict | None]:
+    """``("better" | "tie" | "worse", interval)``: row ``a`` against row ``b`` of
+    :func:`summarize`.
+
+    Success rate first: the higher wins. At equal rates the cost decides, read as a
+    tie where the difference is not shown: the mean costs equal to a relative
+    :data:`TIE_RTOL`, or the 95 % bootstrap interval of the ratio of mean costs over
+    all episodes (:func:`bootstrap_comparison`, paired by seed where both rows ran the
+    same seeds) holding 1. Otherwise the lower cost wins (the interval's side of 1,
+    or the point estimate where no interval can be made). ``interval`` is the
+    :func:`bootstrap_comparison` used (``None``: none).
+    """
     if a["success_rate"] != b["success_rate"]:
-        return a["success_rate"] > b["success_rate"]
-    ca = a["cost_ok"] if a["successes"] else a["cost_all"]
-    cb = b["cost_ok"] if b["successes"] else b["cost_all"]
-    return ca is not None and cb is not None and ca < cb
+        return ("better" if a["success_rate"] > b["success_rate"] else "worse"), None
+    ca, cb = _row_cost(a), _row_cost(b)
+    if ca is None or cb is None:
+        return "tie", None
+    if math.isclose(ca, cb, rel_tol=TIE_RTOL):
+        return "tie", None
+    c = bootstrap_comparison(a, b) if a.get("by_seed") and b.get("by_seed") else None
+    if c is not None:
+        lo, hi = c["ratio_ci"]
+        if lo <= 1.0 <= hi:
+            return "tie", c
+        return ("better" if hi < 1.0 else "worse"), c
+    return ("better" if ca < cb else "worse"), None
+
+
+def _tie_text(c: dict | None) -> str:
+    if c is None:
+        return "equal cost"
+    lo, hi = c["ratio_ci"]
+    paired = ", paired" if c["paired"] else ""
+    return f"cost x{c['ratio']:.3g} [{lo:.3g}, {hi:.3g}]{paired}"
 
 
 def _coverage(measured: Sequence[str], wanted: Sequence[str]) -> str:
@@ -515,20 +589,21 @@ def _into_vs_mppi(get, stats: dict, into_label: str) -> list[tuple[str, str, str
     measured += [t for t in extra if get(t, into_label) and get(t, "mppi")]
     if not measured:
         return [(claim, UNMEASURED, "needs InTO and MPPI on the same task")]
-    evs, ok = [], True
+    evs, ok, tie = [], True, False
     for t in measured:
         a, b = get(t, into_label), get(t, "mppi")
-        wins = _better(a, b)
+        outcome, _ = versus(a, b)
         ka, kb = a["num_samples"], b["num_samples"]
         fewer = ka is not None and kb is not None and ka <= kb
-        ok &= wins and fewer
+        ok &= outcome != "worse" and fewer
+        tie |= outcome == "tie"
         c = bootstrap_comparison(a, b) if a.get("by_seed") and b.get("by_seed") else None
         evs.append(
             f"{t}: InTO {_cost_cell(a)} vs MPPI {_cost_cell(b)}, K {ka} vs {kb}"
-            + ("" if wins else " (MPPI better)")
+            + {"better": "", "tie": " (a tie)", "worse": " (MPPI better)"}[outcome]
             + ("" if c is None else f"; InTO vs MPPI {_ci_text(c)}: {comparison_verdict(c)}")
         )
-    verdict = _verdict(ok, measured, TASK_ORDER)
+    verdict = _verdict(ok, measured, TASK_ORDER, tie)
     return [(claim, verdict, "; ".join(evs) + _coverage(measured, TASK_ORDER))]
 
 
@@ -547,11 +622,18 @@ def claims(stats: dict) -> list[tuple[str, str, str]]:
     if il is None or not others:
         out.append((claim, UNMEASURED, "needs cartpole with iLQG and another method"))
     else:
-        ok = all(_better(il, o) for o in others)
+        outcomes = [versus(il, o) for o in others]
+        ok = all(outcome != "worse" for outcome, _ in outcomes)
+        tied = [
+            (o, c) for o, (outcome, c) in zip(others, outcomes, strict=True) if outcome == "tie"
+        ]
         ev = ", ".join(
             f"{s['label']}: {_cost_cell(s)} ({s['success_rate']:.0f} %)" for s in [il, *others]
         )
-        out.append((claim, HOLDS if ok else FAILS, ev))
+        if tied:
+            ev += "; ties with " + ", ".join(f"{o['label']} ({_tie_text(c)})" for o, c in tied)
+        verdict = FAILS if not ok else (TIES if tied else HOLDS)
+        out.append((claim, verdict, ev))
 
     # 2. InTO beats MPPI on every task with fewer samples (for each InTO row present:
     # the default "into" and the paper's settings "into[paper]").
@@ -635,6 +717,23 @@ def _settings_line(stats: dict, manifest: dict | list[dict] | None) -> str:
     return "; ".join(bits)
 
 
+def _time_note(records: Sequence[dict]) -> str:
+    """What the time column holds, where it is not only the programs' own wall times."""
+    notes = []
+    if any(r.get("own_planning_time_s") is not None for r in records):
+        notes.append(
+            " Where the run timed each method's own MPC step (`--step-timing-calls`): "
+            "that step's median times the episode's steps."
+        )
+    if any(time_is_shared(r) for r in records):
+        notes.append(
+            ' "(shared)": the wall time of one program that several methods shared '
+            "(`--batch-variants`), not the method's own (time each method's own step with "
+            "`--step-timing-calls`)."
+        )
+    return "".join(notes)
+
+
 def full_report(
     records: Iterable[dict],
     manifest: dict | list[dict] | None = None,
@@ -655,7 +754,7 @@ def full_report(
         _settings_line(stats, manifest),
         "Cost and time: mean over successful episodes (the paper's convention); "
         "N/A where none succeeded, with the mean over all episodes in parentheses. "
-        "Time: planning wall time until completion (s).",
+        "Time: planning wall time until completion (s)." + _time_note(records),
     ]
     if any("[" not in label for _, label in stats):
         parts.append(ours_table_i(stats))

@@ -251,3 +251,47 @@ def test_quick_table_marks_times_of_a_shared_program():
     rows = [line for line in shared.splitlines() if line.startswith("| ") and "Task" not in line]
     assert rows and all(line.count("(shared)") == 2 for line in rows)
     assert "one program ran up to 3 methods together" in shared
+
+
+def _cartpole(label, costs, ok=None):
+    ok = [True] * len(costs) if ok is None else ok
+    return [
+        dict(task="cartpole", method=label.split("[")[0], label=label, seed=s, cost=c, success=o)
+        | {"num_samples": 3}
+        for s, (c, o) in enumerate(zip(costs, ok, strict=True))
+    ]
+
+
+def test_claims_read_a_tie_as_a_tie():
+    def verdict(ilqg, into, mppi_ok=False):
+        recs = _cartpole("ilqg", ilqg) + _cartpole("into", into)
+        recs += _cartpole("mppi", [9e6] * len(into), [mppi_ok] * len(into))
+        found = {c: (v, e) for c, v, e in report.claims(report.summarize(recs))}
+        return found["iLQG is best on cartpole (lowest cost)"]
+
+    seeds = [1.70e6, 1.75e6, 1.80e6, 1.85e6, 1.77e6, 1.79e6]
+    # The card's cartpole: iLQG and InTO equal on every seed.
+    v, ev = verdict(seeds, seeds)
+    assert v == report.TIES and "ties with into (equal cost)" in ev
+    # Apart by rounding only, or by a paired difference whose interval holds 1.
+    assert verdict(seeds, [c * (1 + 1e-7) for c in seeds])[0] == report.TIES
+    noisy = [c * f for c, f in zip(seeds, [1.01, 0.99, 1.02, 0.98, 1.0, 1.0], strict=True)]
+    v, ev = verdict(seeds, noisy)
+    assert v == report.TIES and "ties with into (cost x" in ev and "paired)" in ev
+    # Cheaper on every seed: holds; dearer on every seed: does not hold.
+    assert verdict(seeds, [c * 1.05 for c in seeds])[0] == report.HOLDS
+    assert verdict(seeds, [c * 0.95 for c in seeds])[0] == report.FAILS
+    # Success first: a method that succeeds more often is better at any cost.
+    assert verdict(seeds, [c * 1.05 for c in seeds], mppi_ok=True)[0] == report.HOLDS
+    rows = report.summarize(_cartpole("a", seeds) + _cartpole("b", [1.0] * 6, [False] * 6))
+    assert report.versus(rows[("cartpole", "a")], rows[("cartpole", "b")])[0] == "better"
+    assert report.versus(rows[("cartpole", "b")], rows[("cartpole", "a")])[0] == "worse"
+
+
+def test_a_beats_claim_with_a_tie_reads_ties():
+    recs = _cartpole("into", [1.0, 2.0, 3.0, 4.0]) + _cartpole("mppi", [1.0, 2.0, 3.0, 4.0])
+    found = {c: (v, e) for c, v, e in report.claims(report.summarize(recs))}
+    v, ev = found["InTO (into) beats MPPI on every task (cost), with fewer samples"]
+    assert v == report.TIES_PARTIAL and "(a tie)" in ev
+    assert report._verdict(True, list(report.TASK_ORDER), report.TASK_ORDER, tie=True) == "ties"
+    assert report._verdict(False, ["cartpole"], report.TASK_ORDER, tie=True) == report.FAILS
