@@ -7,7 +7,7 @@ Subcommands::
                       (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]   (seeds split over N devices; default all)
-                      [--batch-variants] [--watchdog-minutes M]
+                      [--batch-variants] [--chunk-steps N] [--watchdog-minutes M]
     into-bench table  DIR [DIR ...] [--out FILE.md]
     into-bench plot   DIR [--out PLOTDIR]
     into-bench video  --task T --method M --seed S --out FILE.mp4 [--steps N]
@@ -22,7 +22,10 @@ Output of ``run`` (and ``quick``, ``ablate``) in ``DIR``:
   ``--resume`` run with more tasks or methods adds its parts to the same folder;
   ``--overwrite`` starts the folder over;
 * ``manifest.json`` -- versions, devices, git commit, command lines, the label, and
-  per pair the full hyperparameters and task config.
+  per pair the full hyperparameters and task config;
+* ``chunks/<program>/step-<N>.npz`` and ``.json`` -- while a program's episodes run:
+  their carry after ``N`` loop iterations (see "Chunks" below), deleted once the
+  program's parts are written.
 
 Per-episode record fields: ``task``, ``method`` (registry name), ``label`` (the
 method plus any ablation, e.g. ``into[k=0.5]``), ``seed``, ``cost`` (total running
@@ -34,17 +37,23 @@ criterion ended the episode; ``null`` where the library has none),
 ``num_devices`` (devices the seeds were split over), ``compile_reused`` (the program
 was compiled earlier in this process), ``batched_variants`` (how many pairs shared the
 episode program: 1 unless ``--batch-variants``), ``traced_hyperparameters`` (the
-hyperparameters that were traced inputs of that program, ``[]`` for 1)
-and, for the first seed of each pair only, ``cost_curve`` (the running cost of each
-executed step, ``steps`` values).
+hyperparameters that were traced inputs of that program, ``[]`` for 1),
+``own_planning_time_s`` (the method's own step's median times its steps; ``null``
+where not timed), ``planning_time_shared`` (``planning_time_s`` is a program's that
+several methods shared), ``chunks_run``, ``chunk_steps`` (``null``: from the step
+time), ``resumed_from_step`` (the step this run continued at, 0 if none) and, for the
+first seed of each pair only, ``cost_curve`` (the running cost of each executed step,
+``steps`` values).
 
-Timing definitions. All seeds of one pair run as one compiled program
-(``jax.jit(vmap(run_episode))``). ``compile_time_s`` is the wall time of
-``.lower(...).compile()`` (a hit of JAX's persistent compilation cache makes it
-small). ``batch_time_s`` is the wall time of the compiled call until
-``block_until_ready``. Under ``vmap`` the while loop runs until the slowest seed is
-done, so an episode's ``planning_time_s = batch_time_s * steps / max(steps)`` over
-the batch: the batch's time per loop iteration times the episode's own step count.
+Timing definitions. All seeds of one pair run as one compiled program, in chunks
+(``jax.jit(vmap(advance_episode))``, called once per chunk). ``compile_time_s`` is the
+wall time of ``.lower(...).compile()`` in the process that finished the episodes (a
+hit of JAX's persistent compilation cache makes it small). ``batch_time_s`` is the
+wall time of the compiled calls until ``block_until_ready``, summed over the chunks
+(also those of an earlier, stopped run that ``--resume`` continued; saving a chunk is
+not counted). Under ``vmap`` the while loop runs until the slowest seed is done, so an
+episode's ``planning_time_s = batch_time_s * steps / max(steps)`` over the batch: the
+batch's time per loop iteration times the episode's own step count.
 ``median_step_time_s`` is the median wall time of one jitted, unbatched MPC step
 (:func:`into_jax.mpc.make_mpc_step`) over ``--step-timing-calls`` calls (default 20)
 after a warm-up call, following seed 0's closed loop (0 disables it: ``null``).
@@ -70,13 +79,38 @@ times one step program of the group (the same traced inputs, compiled once) with
 variant's values: it can exceed a separate run's step (e.g. by the unmerged rollouts).
 For per-variant timings run without ``--batch-variants``.
 
+Table I's time (``into-bench table``) is each method's own: ``own_planning_time_s``
+where the run timed the method's own MPC step (``--step-timing-calls``: its own program,
+compiled ahead with ``--compile-workers``), else ``planning_time_s``, marked
+"(shared)" where that is a shared program's (``planning_time_shared``).
+
+Chunks (``--chunk-steps N``). Each program (a pair, or a group of variants) runs its
+episodes in chunks of at most ``N`` control steps, one compiled program for every
+chunk (the bound is a traced argument). After each chunk the carry of every episode
+(states, the controllers' plans, PRNG keys, cost sums, the per-step rows, counters) is
+saved in ``DIR/chunks/<first pair's part name>[+M]/step-<loop iterations>.npz``, the
+arrays in the order of ``jax.tree.leaves``, beside ``.json``: the program's fingerprint
+(the pairs' settings with the seeds, the traced settings, a hash of the library's
+source, the versions, the device kind and count, the XLA options), the wall time so
+far, and the npz's size and sha256. Both are written through a temporary file,
+fsync'ed and renamed, the npz first; older chunk files go only once the new ones are
+in. ``--resume`` continues each unfinished program from its newest chunk that checks
+out: a chunk of another fingerprint, or whose files are not readable, truncated or of
+another sha256, is named in one line and skipped (the one before it, else step 0, is
+used). The results equal an unstopped run's bit for bit on the same device. Default:
+a first chunk of 10 steps, then as many steps as take about 30 s at the step time
+measured in the chunk before (``runner.CHUNK_TARGET_S``), so that a stop loses about
+30 s of episodes whatever a step costs. A folder holding chunk files needs
+``--resume`` or ``--overwrite`` (which deletes them).
+
 Watchdog (``--watchdog-minutes M``, default 60; 0 turns it off). A thread notices when
-no pair (or group) has started or finished for M minutes and then prints one line on
-stderr naming the pair (pointing to ``docs/PERF.md``, "The CPU hang")
-and writes the Python stacks of all threads to ``DIR/watchdog-<time>-<pid>-<hex>.txt``;
-the run goes on (while the stall lasts it reports every M minutes). The compile and
-episodes of one pair run inside XLA with no progress in between, and a full-length
-pair on a CPU can take about 40 minutes: keep M above the longest pair.
+no pair (or group) has started or finished, and no chunk of its episodes has ended,
+for M minutes and then prints one line on stderr naming the pair (pointing to
+``docs/PERF.md``, "The CPU hang") and writes the Python stacks of all threads to
+``DIR/watchdog-<time>-<pid>-<hex>.txt``; the run goes on (while the stall lasts it
+reports every M minutes). A compile and a chunk run inside XLA with no progress in
+between: keep M above the longest compile and chunk (a fixed ``--chunk-steps`` of a
+full-length CPU pair's budget can take about 40 minutes).
 
 Concurrency and interruption. ``run`` (``quick``, ``ablate``) locks ``DIR`` for the
 whole run (``fcntl.flock`` on ``DIR/.into-bench.lock``, which holds the owner's pid): a
@@ -87,9 +121,11 @@ folder behind. Temporary files carry the writer's pid and a random suffix
 (``NAME.<pid>.<hex>.tmp``); a run's start removes only those whose process is gone. A
 corrupt ``manifest.json`` is kept beside the new one as ``manifest.json.corrupt-<time>``
 (with a message), never dropped silently. Ctrl-C (SIGINT) exits with status 130 and one
-line naming the parts kept and the ``--resume`` command; during an XLA compile it takes
-effect only when the compile returns (often tens of seconds on a CPU): Python handles
-the signal between bytecodes, and the compile is one call into XLA.
+line naming the parts kept, the chunks saved and the ``--resume`` command; SIGTERM
+(e.g. ``timeout``) does the same with status 143. During a chunk either waits for the
+chunk and its save to finish (a second signal stops at once); during an XLA compile
+or a chunk it takes effect only when that call returns (often tens of seconds on a
+CPU): Python handles the signal between bytecodes, and the call is one call into XLA.
 
 Errors and exit status. 2: a bad argument, one line from argparse, found before
 anything is created: names, values (checked, never converted: ``lambda_="0.1"`` is a
@@ -101,9 +137,9 @@ failure after that (a pair that raises, a write that fails): one line on stderr 
 what failed, which parts are kept and the ``--resume`` command; episodes whose part
 could not be written are saved in the system's temporary folder first (the line names
 the file). Any other exception also gives one line (status 1); ``INTO_BENCH_DEBUG=1``
-shows its traceback instead. 130: interrupted. Files are written atomically
-(:func:`into_jax_benchmarks.store.atomic_write`) but never over a folder, device or FIFO:
-``table --out /dev/null`` writes to the device in place.
+shows its traceback instead. 130: interrupted; 143: terminated (SIGTERM). Files are
+written atomically (:func:`into_jax_benchmarks.store.atomic_write`) but never over a
+folder, device or FIFO: ``table --out /dev/null`` writes to the device in place.
 
 Part files are named ``<task>__<label>.jsonl`` (characters outside
 ``[A-Za-z0-9._=+[]-]`` become ``_``); a name longer than 180 characters is cut and
@@ -136,7 +172,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from into_jax_benchmarks import runner, spec
+from into_jax_benchmarks import runner, spec, store
 from into_jax_benchmarks.runner import (  # re-exported (tests and older scripts use cli.NAME)
     RunOptions,
     build,
@@ -207,6 +243,7 @@ __all__ = [
     "check_camera",
     "check_out_dir",
     "check_record",
+    "chunk_steps",
     "default_label",
     "dumps",
     "effective_hyperparameters",
@@ -302,6 +339,21 @@ def step_calls(text: str) -> int:
     return value
 
 
+def chunk_steps(text: str) -> int:
+    """``--chunk-steps``: control steps per saved chunk, an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer >= 1 (control steps per chunk), got {text!r}"
+        ) from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be an integer >= 1 (control steps per chunk), got {value}"
+        )
+    return value
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -391,6 +443,15 @@ def _common_run_args(p: argparse.ArgumentParser, seeds_default: int | None) -> N
         "command buffers for loops and conditionals on a GPU: fewer kernel launches)",
     )
     p.add_argument(
+        "--chunk-steps",
+        type=chunk_steps,
+        metavar="N",
+        help="run each episode program in chunks of N control steps, saving its episodes "
+        "after each in DIR/chunks (a stop loses at most one chunk; --resume continues "
+        f"mid-episode); default: chunks of about {runner.CHUNK_TARGET_S:g} s at the "
+        "measured step time",
+    )
+    p.add_argument(
         "--watchdog-minutes",
         type=nonneg_minutes,
         default=runner.DEFAULT_WATCHDOG_MINUTES,
@@ -413,7 +474,8 @@ examples:
 """
 EXIT_EPILOG = """exit status: 0 done; 1 failed after the arguments were accepted (one line says what
 failed, what was kept and how to go on); 2 a bad argument (before anything is
-created); 130 interrupted (Ctrl-C; the finished parts are kept, --resume continues).
+created); 130 interrupted (Ctrl-C; the finished parts and the last saved chunk are
+kept, --resume continues); 143 the same for SIGTERM.
 INTO_BENCH_DEBUG=1 shows the traceback of an unexpected error instead of one line.
 """
 # The help formatting of the subcommands that take --set or method labels.
@@ -540,9 +602,15 @@ def _kept(out: Path, pairs: Sequence[Pair] | None) -> str:
         return f"nothing was written to {out}" if not out.exists() else f"{out} is unchanged"
     names = kept_parts(out, pairs)
     shown = ", ".join(names[:4]) + (f", and {len(names) - 4} more" if len(names) > 4 else "")
-    return f"{len(names)} of {len(pairs)} parts are in {out / 'parts'}" + (
+    text = f"{len(names)} of {len(pairs)} parts are in {out / 'parts'}" + (
         f" ({shown})" if names else ""
     )
+    saved = store.saved_chunks(out)
+    if saved:
+        text += "; episodes in progress are saved at " + ", ".join(
+            f"step {step} ({out / store.CHUNKS / name})" for name, step in saved[:2]
+        )
+    return text
 
 
 def _prepare_run(
@@ -614,13 +682,18 @@ def _prepare_run(
                 batch_variants=args.batch_variants,
                 compile_workers=args.compile_workers,
                 watchdog_minutes=args.watchdog_minutes,
+                chunk_steps=args.chunk_steps,
             )
-            return runner.execute(parser, opts, pairs, argv, lock=lock)
-    except KeyboardInterrupt:
+            with runner.stop_on_signals():
+                return runner.execute(parser, opts, pairs, argv, lock=lock)
+    except KeyboardInterrupt as err:
+        what, status = "interrupted", 130
+        if isinstance(err, runner.Terminated):
+            what, status = "terminated (SIGTERM)", 143
         if pairs is None or not lock.acquired:
-            raise CommandFailed(f"interrupted; {_kept(out, None)}", 130) from None
+            raise CommandFailed(f"{what}; {_kept(out, None)}", status) from None
         raise CommandFailed(
-            f"interrupted; {_kept(out, pairs)}; continue with: {resume_command(argv)}", 130
+            f"{what}; {_kept(out, pairs)}; continue with: {resume_command(argv)}", status
         ) from None
     except runner.RunFailed as err:
         hint = ""
@@ -965,7 +1038,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"{sub.prog}: {err}", file=sys.stderr)
         return err.status
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
+        if isinstance(err, runner.Terminated):
+            print(f"{sub.prog}: terminated (SIGTERM)", file=sys.stderr)
+            return 143
         print(f"{sub.prog}: interrupted", file=sys.stderr)
         return 130
     except Exception as err:  # noqa: BLE001 - the safety net: one line, not a traceback

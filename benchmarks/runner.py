@@ -30,8 +30,17 @@ Compiles ahead (``RunOptions.compile_workers > 1``): the run's episode programs 
 traced one after another and compiled in a pool of threads (:func:`prepare`), so that
 their XLA compiles overlap on a machine with cores to spare (a GPU host).
 
+Episodes in chunks (:func:`run_chunks`): every program (a pair's, or a group's) runs
+its episodes as :func:`into_jax.mpc.advance_episodes` in chunks of control steps, the
+chunk's length a traced argument of its one compiled program; after each chunk the
+carry is saved in the results folder (:func:`into_jax_benchmarks.store.save_chunk`),
+so a stop loses at most one chunk and ``--resume`` continues mid-episode.
+:func:`stop_on_signals` makes SIGTERM stop a run as Ctrl-C does, each after the chunk
+in flight is saved.
+
 :class:`Watchdog` (``RunOptions.watchdog_minutes``) is a thread that reports a pair
-with no progress (no pair started or finished) for that long, without stopping it.
+with no progress (no pair, group or chunk started or finished) for that long, without
+stopping it.
 """
 
 from __future__ import annotations
@@ -50,8 +59,8 @@ from typing import Any, NamedTuple
 from into_jax_benchmarks import spec, store
 from into_jax_benchmarks.spec import Pair, dumps, fingerprint, pair_settings
 
-# Minutes without progress before the watchdog reports (a full-length CPU pair can
-# run ~40 minutes between two progress points: see ``--watchdog-minutes``).
+# Minutes without progress before the watchdog reports (a compile, or one chunk of a
+# fixed --chunk-steps, can take long between two progress points: ``--watchdog-minutes``).
 DEFAULT_WATCHDOG_MINUTES = 60.0
 
 
@@ -73,6 +82,7 @@ class RunOptions(NamedTuple):
     batch_variants: bool | None = False
     compile_workers: int = 1  # > 1: compile the episode programs ahead in threads
     watchdog_minutes: float = DEFAULT_WATCHDOG_MINUTES  # 0: no watchdog
+    chunk_steps: int | None = None  # control steps per saved chunk (None: ~CHUNK_TARGET_S)
 
 
 _BUILT: dict[str, tuple[Any, Any]] = {}
@@ -266,27 +276,344 @@ def _devices_of(device: Any, devices: Sequence[Any] | None) -> list[Any]:
     return list(devices) if devices else [device if device is not None else jax.devices()[0]]
 
 
+# --------------------------------------------------------------------------------------
+# Episodes in chunks of control steps
+# --------------------------------------------------------------------------------------
+# Seconds one chunk aims at where --chunk-steps is not given: a stop (SIGTERM, a
+# timeout, a lost machine) loses at most about this much of a program's episodes.
+CHUNK_TARGET_S = 30.0
+# The first chunk's length where the chunk length follows the measured step time.
+FIRST_CHUNK_STEPS = 10
+
+_STARTS: dict[tuple, Any] = {}  # the jitted initial-carry functions, by program key
+
+
+class ChunkProgram(NamedTuple):
+    """The episodes of a pair or a group as one program run in chunks of control steps.
+
+    Attributes:
+      key: its cache key (:data:`_PROGRAMS`).
+      lower: traces the chunk program ``(*inputs, carry, n) -> carry``
+        (:func:`into_jax.mpc.advance_episodes`, split over devices), for
+        :func:`compiled_program`; ``n`` is traced, so one compile serves every chunk.
+      inputs: its first arguments (a group's traced columns; none for a pair).
+      start: the carry before the first control step (host arrays).
+      finish: a carry -> the ``EpisodeResult`` (host arrays, padding seeds dropped).
+      episode_steps: the budget ``N``.
+    """
+
+    key: tuple
+    lower: Callable[[], Any]
+    inputs: tuple
+    start: Callable[[], Any]
+    finish: Callable[[Any], Any]
+    episode_steps: int
+
+
+class ChunkOptions(NamedTuple):
+    """How :func:`run_chunks` runs a program's chunks.
+
+    Attributes:
+      out: the results folder; its ``chunks/<name>/`` gets the carry after every
+        chunk (:func:`into_jax_benchmarks.store.save_chunk`). ``None``: nothing saved.
+      steps: control steps per chunk; ``None``: a first chunk of
+        :data:`FIRST_CHUNK_STEPS`, then as many as take about :data:`CHUNK_TARGET_S`
+        at the step time measured in the chunk before.
+      resume: continue from the newest saved chunk that matches the program.
+      on_chunk: called with a line of progress after each chunk (the watchdog's beat).
+    """
+
+    out: Path | None = None
+    steps: int | None = None
+    resume: bool = False
+    on_chunk: Callable[[str], None] | None = None
+
+
+class Ran(NamedTuple):
+    """What :func:`run_chunks` returns: the ``EpisodeResult`` (host arrays), the loop
+    iterations run (``max_steps``), the episodes' wall time summed over all chunks,
+    also those of earlier processes (``batch_s``), this process's compile
+    (``compile_s``, ``reused``), the chunks run in all, their length (``None``:
+    from the step time) and the step this process resumed at (0: none)."""
+
+    result: Any
+    max_steps: int
+    batch_s: float
+    compile_s: float
+    reused: bool
+    chunks: int
+    chunk_steps: int | None
+    resumed_from: int
+
+
+def chunk_name(pairs: Sequence[Pair]) -> str:
+    """The chunk folder's name of a program: its first pair's part stem, and ``+N``
+    for ``N`` more variants."""
+    more = f"+{len(pairs) - 1}" if len(pairs) > 1 else ""
+    return spec.part_stem(pairs[0].key) + more
+
+
+def _padded_inputs(task, seeds: Sequence[int], n_devices: int):
+    """The seeds' ``x0s, keys``, padded to a multiple of ``n_devices``."""
+    from into_jax import mpc
+    from into_jax.sharding import pad_seeds, padded_size
+
+    x0s, keys = mpc.seed_inputs(task, list(seeds))
+    size = padded_size(len(seeds), n_devices)
+    return pad_seeds(x0s, size), pad_seeds(keys, size)
+
+
+def _carry_shapes(start, *args):
+    """The carry's ``ShapeDtypeStruct``s, as host arrays of it have them (no weak
+    types: the compiled program is called with host arrays)."""
+    import jax
+
+    return jax.tree.map(
+        lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype), jax.eval_shape(start, *args)
+    )
+
+
+def _bound():
+    import jax
+    import jax.numpy as jnp
+
+    return jax.ShapeDtypeStruct((), jnp.int32)
+
+
+_FINISH: list[Any] = []
+
+
+def _finished_result(carry, n_seeds: int, axis: int):
+    """``finish_episode`` of a host carry, the padding seeds (beyond ``n_seeds`` on
+    ``axis``) dropped."""
+    import jax
+
+    from into_jax import mpc
+
+    if not _FINISH:
+        _FINISH.append(jax.jit(mpc.finish_episode))
+    result = jax.device_get(_FINISH[0](carry))
+    index = (slice(None),) * axis + (slice(0, n_seeds),)
+    return jax.tree.map(lambda a: a[index], result)
+
+
+def _made_with(program: ChunkProgram, pairs, settings, devices, traced) -> dict:
+    """What a program's chunk files must have been made by to be continued: the
+    pairs' settings (seeds, hyperparameters, task config), the traced settings, the
+    library's source, the versions and the device."""
+    from into_jax.compiler import compiler_options
+
+    dev = devices[0]
+    return dict(
+        pairs={p.key: fingerprint(settings[p.key]) for p in pairs},
+        traced=list(traced),
+        program=list(program.key[:2]),
+        code=store.code_fingerprint(),
+        versions={k: v for k, v in store.versions().items() if k != "python"},
+        platform=dev.platform,
+        device_kind=getattr(dev, "device_kind", str(dev)),
+        num_devices=len(devices),
+        compiler_options=compiler_options(dev.platform),
+    )
+
+
+def _say(line: str) -> None:
+    print(f"into-bench: {line}", file=sys.stderr, flush=True)
+
+
+def _unfinished(carry, N: int) -> bool:
+    import numpy as np
+
+    return bool(
+        np.any((np.asarray(carry.t) < N) & ~np.asarray(carry.done) & ~np.asarray(carry.broken))
+    )
+
+
+def run_chunks(
+    program: ChunkProgram,
+    pairs: Sequence[Pair],
+    settings: dict[str, dict],
+    devices: Sequence[Any],
+    chunks: ChunkOptions | None = None,
+    traced: Sequence[str] = (),
+) -> Ran:
+    """Runs ``program``'s episodes to the end in chunks, saving the carry after each.
+
+    The chunk program is compiled once (:func:`compiled_program`) and called once per
+    chunk with the carry and the chunk's length; the carry comes back to the host
+    after each chunk (bit for bit what it was on the device), is saved in
+    ``chunks.out/chunks/<name>`` (:func:`into_jax_benchmarks.store.save_chunk`), and
+    goes in again. A chunk and its save run with SIGINT/SIGTERM held
+    (:func:`stop_on_signals`), so a stop loses nothing that was saved and the save
+    in progress completes. With ``chunks.resume`` the newest saved chunk made by this
+    program (:func:`_made_with`: the same settings, code, versions and device) is
+    continued; a file that does not check out is reported in one line and skipped.
+    """
+    import jax
+    import numpy as np
+
+    chunks = chunks or ChunkOptions()
+    compiled, compile_s, reused = compiled_program(program)
+    N = program.episode_steps
+    name = chunk_name(pairs)
+    folder = None if chunks.out is None else store.chunk_folder(chunks.out, name)
+    made_with = None if folder is None else _made_with(program, pairs, settings, devices, traced)
+    carry = program.start()
+    leaves, treedef = jax.tree.flatten(carry)
+    elapsed, done_chunks, resumed = 0.0, 0, 0
+    if folder is not None and chunks.resume and store.chunk_steps(folder):
+        layout = [(a.shape, np.asarray(a).dtype.str) for a in leaves]
+        found = store.load_chunk(folder, made_with, layout, report=_say)
+        if found is None:
+            _say(f"{name}: no saved chunk can be continued; its episodes start at step 0")
+        else:
+            carry = jax.tree.unflatten(treedef, found.leaves)
+            elapsed = float(found.meta.get("elapsed_s", 0.0))
+            done_chunks = int(found.meta.get("chunks", 0))
+            resumed = found.step
+            _say(f"{name}: continuing at step {found.step} of {N} ({found.path})")
+    step = int(np.max(carry.t))
+    n = min(chunks.steps or FIRST_CHUNK_STEPS, N)
+    while _unfinished(carry, N):
+        with _held_signals():
+            t0 = time.perf_counter()
+            out = jax.block_until_ready(compiled(*program.inputs, carry, np.int32(n)))
+            dt = time.perf_counter() - t0
+            carry = jax.device_get(out)
+            elapsed += dt
+            done_chunks += 1
+            before, step = step, int(np.max(carry.t))
+            if folder is not None and _unfinished(carry, N):
+                meta = dict(
+                    made_with=made_with,
+                    fingerprint=fingerprint(made_with),
+                    pairs=[p.key for p in pairs],
+                    elapsed_s=elapsed,
+                    chunks=done_chunks,
+                    episode_steps=N,
+                    saved=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                )
+                try:
+                    store.save_chunk(folder, step, jax.tree.leaves(carry), meta)
+                except OSError as err:  # the episodes go on; only a stop would lose more
+                    _say(
+                        f"{name}: cannot save the chunk at step {step} in {folder}: "
+                        f"{err.strerror or err}; the episodes go on (a stop now loses more "
+                        "than one chunk)"
+                    )
+        if chunks.on_chunk is not None:
+            chunks.on_chunk(f"{name}: step {step} of {N}")
+        if chunks.steps is None and step > before:
+            n = int(min(N, max(1, CHUNK_TARGET_S * (step - before) / max(dt, 1e-9))))
+    result = program.finish(carry)
+    return Ran(
+        result=result,
+        max_steps=max(int(np.asarray(result.steps).max()), 1),
+        batch_s=elapsed,
+        compile_s=compile_s,
+        reused=reused,
+        chunks=done_chunks,
+        chunk_steps=chunks.steps,
+        resumed_from=resumed,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Stopping: SIGINT and SIGTERM
+# --------------------------------------------------------------------------------------
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (e.g. from ``timeout``): the run stops as for Ctrl-C, the chunk in
+    progress saved, the lock released; the CLI exits with status 143."""
+
+
+class _Signals:
+    installed = False
+    held = 0  # depth of _held_signals
+    pending: int | None = None  # a signal that came while held
+
+
+def _stop(signum: int) -> KeyboardInterrupt:
+    import signal
+
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _on_signal(signum, frame) -> None:
+    if _Signals.held and _Signals.pending is None:
+        _Signals.pending = signum  # raised once the chunk and its save are done
+        return
+    raise _stop(signum)  # not in a chunk, or a second signal: at once
+
+
+@contextlib.contextmanager
+def _held_signals():
+    """Within, SIGINT and SIGTERM (where :func:`stop_on_signals` handles them) wait
+    until the end, where they raise ``KeyboardInterrupt`` / :class:`Terminated`."""
+    _Signals.held += 1
+    try:
+        yield
+    finally:
+        _Signals.held -= 1
+    if not _Signals.held and _Signals.pending is not None:
+        signum, _Signals.pending = _Signals.pending, None
+        raise _stop(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """SIGINT raises ``KeyboardInterrupt`` and SIGTERM :class:`Terminated`, except
+    during a chunk and its save (:func:`run_chunks`), where either waits for the save
+    to finish. Python runs a handler between bytecodes only, so a signal that comes
+    during a compile or a chunk takes effect when that call into XLA returns. Outside
+    the main thread (where handlers cannot be set) this does nothing."""
+    import signal
+
+    if _Signals.installed or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in old:
+        signal.signal(sig, _on_signal)
+    _Signals.installed = True
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        _Signals.installed, _Signals.pending, _Signals.held = False, None, 0
+
+
 def pair_program(
     pair: Pair, seeds: Sequence[int], settings: dict, device: Any = None, devices=None
-) -> Program:
-    """The episode program of ``pair``'s seeds (:func:`run_pair` runs it)."""
+) -> ChunkProgram:
+    """The episode program of ``pair``'s seeds, in chunks (:func:`run_pair` runs it)."""
     import jax
 
     from into_jax import mpc
     from into_jax.compiler import compiler_options
-    from into_jax.sharding import run_episodes_sharded
+    from into_jax.sharding import advance_episodes_sharded
 
     task, controller = build(pair)
     devices = _devices_of(device, devices)
-    x0s, keys = mpc.seed_inputs(task, list(seeds))
+    x0s, keys = _padded_inputs(task, seeds, len(devices))
+    N = task.episode_steps
+    key = ("chunk", *_program_key(settings, len(seeds), device, len(devices)))
+    if key not in _STARTS:
+        _STARTS[key] = jax.jit(lambda x0s, keys: mpc.start_episodes(task, controller, x0s, keys, N))
+    start = _STARTS[key]
     fn = jax.jit(
-        lambda x0s, keys: run_episodes_sharded(
-            task, controller, x0s, keys, task.episode_steps, devices=devices
-        ),
+        lambda carry, n: advance_episodes_sharded(task, controller, carry, n, devices=devices),
         compiler_options=compiler_options(devices[0].platform),
     )
-    key = _program_key(settings, len(seeds), device, len(devices))
-    return Program(key=key, lower=lambda: fn.lower(x0s, keys), args=(x0s, keys))
+    S = len(seeds)
+    return ChunkProgram(
+        key=key,
+        lower=lambda: fn.lower(_carry_shapes(start, x0s, keys), _bound()),
+        inputs=(),
+        start=lambda: jax.device_get(start(x0s, keys)),
+        finish=lambda carry: _finished_result(carry, S, axis=0),
+        episode_steps=N,
+    )
 
 
 def run_pair(
@@ -296,25 +623,22 @@ def run_pair(
     step_calls: int,
     device: Any = None,
     devices: Sequence[Any] | None = None,
+    chunks: ChunkOptions | None = None,
 ) -> list[dict]:
-    """Runs all seeds of ``pair`` as one compiled program; one record per episode.
+    """Runs all seeds of ``pair`` as one compiled program, in chunks of control steps
+    (``chunks``: their length, and where they are saved and resumed; default: one
+    chunk, nothing saved); one record per episode.
 
     With several ``devices`` the seeds are split over them
-    (:func:`into_jax.sharding.run_episodes_sharded`); one device runs ``run_episodes``.
+    (:func:`into_jax.sharding.advance_episodes_sharded`); one device runs
+    ``advance_episodes``.
     """
-    import jax
-    import numpy as np
-
     from into_jax.compiler import compiler_options
 
     task, _ = build(pair)
     devices = _devices_of(device, devices)
     program = pair_program(pair, seeds, settings, device, devices)
-    compiled, compile_s, reused = compiled_program(program)
-    t0 = time.perf_counter()
-    result = jax.block_until_ready(compiled(*program.args))
-    batch_s = time.perf_counter() - t0
-    result = jax.device_get(result)
+    ran = run_chunks(program, [pair], {pair.key: settings}, devices, chunks)
     platform = devices[0].platform
     median_step, step_compile = own_step_time(pair, seeds, settings, step_calls, device, platform)
     return episode_records(
@@ -322,15 +646,16 @@ def run_pair(
         task,
         seeds,
         settings,
-        result,
-        max_steps=max(int(np.asarray(result.steps).max()), 1),
-        batch_s=batch_s,
-        compile_s=compile_s,
-        reused=reused,
+        ran.result,
+        max_steps=ran.max_steps,
+        batch_s=ran.batch_s,
+        compile_s=ran.compile_s,
+        reused=ran.reused,
         n_dev=len(devices),
         median_step=median_step,
         step_compile=step_compile,
         compiler_options=compiler_options(platform),
+        chunked=ran,
     )
 
 
@@ -351,10 +676,19 @@ def episode_records(
     traced: Sequence[str] = (),
     batched_variants: int = 1,
     compiler_options: dict | None = None,
+    chunked: Ran | None = None,
 ) -> list[dict]:
     """One record per seed of ``pair`` from its ``EpisodeResult`` (host arrays,
     leading axis the seeds); ``max_steps``: the loop iterations the batch ran;
-    ``compiler_options``: the XLA options the episode program was compiled with."""
+    ``compiler_options``: the XLA options the episode program was compiled with;
+    ``chunked``: how its chunks ran (:func:`run_chunks`).
+
+    Times: ``planning_time_s`` is the episode program's wall time per loop iteration
+    times the episode's steps, the program's share (``planning_time_shared``: true
+    where several methods shared the program, ``batched_variants > 1``);
+    ``own_planning_time_s`` is the method's own MPC step's median
+    (``median_step_time_s``, :func:`own_step_time`) times its steps, ``None`` where
+    the step was not timed."""
     import numpy as np
 
     steps = np.asarray(result.steps)
@@ -396,6 +730,11 @@ def episode_records(
             num_devices=n_dev,
             median_step_time_s=median_step,
             step_compile_time_s=step_compile,
+            own_planning_time_s=None if median_step is None else median_step * n,
+            planning_time_shared=batched_variants > 1,
+            chunks_run=None if chunked is None else chunked.chunks,
+            chunk_steps=None if chunked is None else chunked.chunk_steps,
+            resumed_from_step=None if chunked is None else chunked.resumed_from,
             settings_fingerprint=fp,
         )
         if i == 0:
@@ -500,46 +839,60 @@ def group_program(
     settings: dict[str, dict],
     device=None,
     devices=None,
-) -> tuple[Program, tuple[str, ...], dict]:
-    """The one episode program of a group's variants x seeds, the traced settings and
-    their columns (one value per variant)."""
+) -> tuple[ChunkProgram, tuple[str, ...], dict]:
+    """The one episode program of a group's variants x seeds, in chunks; the traced
+    settings and their columns (one value per variant). Its carry's leaves have the
+    leading axes ``[variants, seeds]``."""
     import jax
     import jax.numpy as jnp
 
     from into_jax import mpc, sampling
     from into_jax.compiler import compiler_options
-    from into_jax.sharding import run_episodes_sharded
+    from into_jax.sharding import advance_episodes_sharded
 
     task, _ = build(pairs[0])
     static, columns = sampling.batch_forms([pair_form(p) for p in pairs])
     cols = {k: jnp.asarray(v) for k, v in columns.items()}
     traced = tuple(sorted(cols))
     devices = _devices_of(device, devices)
-    x0s, keys = mpc.seed_inputs(task, list(seeds))
+    x0s, keys = _padded_inputs(task, seeds, len(devices))
+    N = task.episode_steps
 
-    def program(cols, x0s, keys):
-        return jax.vmap(
-            lambda row: run_episodes_sharded(
-                task,
-                sampling.sampler_controller(task, **static, **row),
-                x0s,
-                keys,
-                task.episode_steps,
-                devices=devices,
-            )
-        )(cols)
+    def controller(row):
+        return sampling.sampler_controller(task, **static, **row)
 
-    fn = jax.jit(program, compiler_options=compiler_options(devices[0].platform))
     fp = fingerprint({"static": _static_key(pairs[0], settings[pairs[0].key]), "traced": traced})
-    key = ("variants", fp, len(pairs), len(seeds), str(device), len(devices))
+    key = ("chunk-variants", fp, len(pairs), len(seeds), str(device), len(devices))
+    if key not in _STARTS:
+        _STARTS[key] = jax.jit(
+            lambda cols, x0s, keys: jax.vmap(
+                lambda row: mpc.start_episodes(task, controller(row), x0s, keys, N)
+            )(cols)
+        )
+    start = _STARTS[key]
+
+    def advance(cols, carry, n):
+        return jax.vmap(
+            lambda row, c: advance_episodes_sharded(task, controller(row), c, n, devices=devices)
+        )(cols, carry)
+
+    fn = jax.jit(advance, compiler_options=compiler_options(devices[0].platform))
 
     def lower():
         try:
-            return fn.lower(cols, x0s, keys)
+            return fn.lower(cols, _carry_shapes(start, cols, x0s, keys), _bound())
         except (ValueError, TypeError) as err:  # a check that traced values cannot pass
             raise BatchUnsupported(f"{pairs[0].key} and its variants: {err}") from err
 
-    return Program(key=key, lower=lower, args=(cols, x0s, keys)), traced, cols
+    program = ChunkProgram(
+        key=key,
+        lower=lower,
+        inputs=(cols,),
+        start=lambda: jax.device_get(start(cols, x0s, keys)),
+        finish=lambda carry: _finished_result(carry, len(seeds), axis=1),
+        episode_steps=N,
+    )
+    return program, traced, cols
 
 
 def run_group(
@@ -550,35 +903,32 @@ def run_group(
     device: Any = None,
     devices: Sequence[Any] | None = None,
     on_records: Callable[[Pair, list[dict]], None] | None = None,
+    chunks: ChunkOptions | None = None,
 ) -> list[dict]:
     """Runs the variants ``pairs`` (a group of :func:`group_pairs`, of one method or
-    several) x ``seeds`` as one compiled program: ``vmap`` over the variants of the
-    seeds' episodes (split over ``devices`` as :func:`run_pair` does), one
+    several) x ``seeds`` as one compiled program in chunks (``chunks``, as for
+    :func:`run_pair`): ``vmap`` over the variants of the seeds' episodes (split over
+    ``devices`` as :func:`run_pair` does), one
     :func:`into_jax.sampling.sampler_controller` with the differing settings traced
     (:func:`into_jax.sampling.batch_forms`).
 
     Each pair's records are those :func:`run_pair` writes, plus ``batched_variants``
     and ``traced_hyperparameters``; ``compile_time_s``, ``batch_time_s`` and
     ``planning_time_s`` are the group's (the loop runs until the slowest episode of
-    all variants). Step timing (``step_calls > 0``) compiles and times each pair's own
-    MPC step (:func:`own_step_time`), so the per-step time is the method's, not the
-    batch's. ``on_records(pair, records)`` is called as each pair's records are
-    ready; returns all records.
+    all variants), marked ``planning_time_shared``. Step timing (``step_calls > 0``)
+    compiles and times each pair's own MPC step (:func:`own_step_time`), so the
+    per-step time and ``own_planning_time_s`` are the method's, not the batch's.
+    ``on_records(pair, records)`` is called as each pair's records are ready;
+    returns all records.
     """
     import jax
-    import numpy as np
 
     from into_jax.compiler import compiler_options
 
     task, _ = build(pairs[0])
     devices = _devices_of(device, devices)
     program, traced, _ = group_program(pairs, seeds, settings, device, devices)
-    compiled, compile_s, reused = compiled_program(program)
-    t0 = time.perf_counter()
-    result = jax.block_until_ready(compiled(*program.args))
-    batch_s = time.perf_counter() - t0
-    result = jax.device_get(result)
-    max_steps = max(int(np.asarray(result.steps).max()), 1)
+    ran = run_chunks(program, pairs, settings, devices, chunks, traced)
     platform = devices[0].platform
     records = []
     for v, pair in enumerate(pairs):
@@ -590,17 +940,18 @@ def run_group(
             task,
             seeds,
             settings[pair.key],
-            jax.tree.map(lambda a, v=v: a[v], result),
-            max_steps=max_steps,
-            batch_s=batch_s,
-            compile_s=compile_s,
-            reused=reused,
+            jax.tree.map(lambda a, v=v: a[v], ran.result),
+            max_steps=ran.max_steps,
+            batch_s=ran.batch_s,
+            compile_s=ran.compile_s,
+            reused=ran.reused,
             n_dev=len(devices),
             median_step=median_step,
             step_compile=step_compile,
             traced=traced,
             batched_variants=len(pairs),
             compiler_options=compiler_options(platform),
+            chunked=ran,
         )
         if on_records is not None:
             on_records(pair, recs)
@@ -687,9 +1038,9 @@ class Watchdog:
     the Python stacks of all threads (``faulthandler``) in a new file in ``out``.
     It never stops the run; while the stall lasts it reports again every ``minutes``.
 
-    Progress is a beat: a pair (or a group of variants) starting or finishing. A
-    pair's compile and episodes run inside XLA without a beat, so ``minutes`` must
-    exceed the longest normal pair (a full-length CPU pair: about 40 minutes).
+    Progress is a beat: a pair (or a group of variants) starting or finishing, or a
+    chunk of its episodes done. A pair's compile and each chunk run inside XLA without
+    a beat, so ``minutes`` must exceed the longest compile or chunk.
     """
 
     def __init__(self, out: Path, minutes: float):
@@ -806,6 +1157,14 @@ def _programs_of(groups, opts: RunOptions, settings, devices) -> list[Program]:
     return programs + steps
 
 
+def _forget_chunks(out: Path, pairs: Sequence[Pair]) -> None:
+    """Deletes a finished program's chunk files (its parts are written)."""
+    try:
+        store.remove_chunks(out, chunk_name(pairs))
+    except OSError as err:
+        _say(f"cannot delete {store.chunk_folder(out, chunk_name(pairs))}: {err.strerror or err}")
+
+
 def _or_none(lower):
     def wrapped():
         try:
@@ -871,14 +1230,23 @@ def _execute(
         bar.update()
         dog.beat(f"what comes after {pair.key}")
 
+    def beat(line: str) -> None:
+        dog.beat(line)
+        bar.set_postfix_str(line)
+
+    chunks = ChunkOptions(out=out, steps=opts.chunk_steps, resume=opts.resume, on_chunk=beat)
+
     def alone(pair: Pair) -> None:
         dog.beat(pair.key)
         step_calls = opts.step_timing_calls
         try:
-            records = run_pair(pair, seeds, settings[pair.key], step_calls, opts.device, devices)
+            records = run_pair(
+                pair, seeds, settings[pair.key], step_calls, opts.device, devices, chunks=chunks
+            )
         except Exception as err:  # noqa: BLE001 - named with its pair; the parts stay
             raise RunFailed(pair.key, err) from err
         finished(pair, records)
+        _forget_chunks(out, [pair])
 
     try:
         for group in groups:
@@ -898,7 +1266,9 @@ def _execute(
                         opts.device,
                         devices,
                         on_records=finished,
+                        chunks=chunks,
                     )
+                    _forget_chunks(out, group)
                 except BatchUnsupported as err:  # raised before anything ran
                     print(
                         f"into-bench: cannot batch the variants ({err}); running them one by one",

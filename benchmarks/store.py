@@ -7,20 +7,25 @@ Layering (no import circles): :mod:`into_jax_benchmarks.spec` <- :mod:`into_jax_
 the manifest.
 
 A folder ``DIR`` holds ``parts/<task>__<label>.jsonl`` (one per finished pair),
-``results.jsonl`` (the parts concatenated), ``manifest.json`` and the lock file
-``.into-bench.lock``. Every file is written through a unique temporary name
-(``NAME.<pid>.<hex>.tmp``) and ``os.replace`` (:func:`atomic_write`, which never
-replaces what is not a regular file). Errors in the user's input (a folder that cannot
-be written, a locked folder, a part file of other settings) go through
-``parser.error`` (exit status 2, one line), all found before the run creates anything
-(:func:`check_out_dir`, :class:`FolderLock`). A write that fails once episodes have
-run raises :class:`FolderError`, after saving the episodes elsewhere (:func:`rescue`).
+``results.jsonl`` (the parts concatenated), ``manifest.json``, the lock file
+``.into-bench.lock`` and, while a program's episodes run, ``chunks/<name>/``: the
+newest saved carry of its episodes (:func:`save_chunk`, :func:`load_chunk`). Every
+file is written through a unique temporary name (``NAME.<pid>.<hex>.tmp``) and
+``os.replace`` (:func:`atomic_write`, which never replaces what is not a regular
+file). Errors in the user's input (a folder that cannot be written, a locked folder,
+a part file of other settings) go through ``parser.error`` (exit status 2, one line),
+all found before the run creates anything (:func:`check_out_dir`,
+:class:`FolderLock`). A write that fails once episodes have run raises
+:class:`FolderError`, after saving the episodes elsewhere (:func:`rescue`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
+import importlib.util
+import io
 import json
 import os
 import re
@@ -33,7 +38,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from into_jax_benchmarks.spec import Pair, dumps, fingerprint
 
@@ -405,13 +410,23 @@ def finished_pairs(
 ) -> set[str]:
     """Checks and prepares ``out`` for a run: the keys of the pairs already done there.
 
-    Earlier parts need ``resume`` (kept: each must match its pair's fingerprint) or
-    ``overwrite`` (parts, manifest and results deleted). With ``prepare`` (the folder
-    locked) the deletions happen, stale temporary files go and ``parts`` is created;
-    without it nothing is changed (the checks only, before the folder exists).
+    Earlier parts or chunk files need ``resume`` (kept: each part must match its pair's
+    fingerprint; a chunk is checked when its program runs) or ``overwrite`` (parts,
+    chunks, manifest and results deleted). With ``prepare`` (the folder locked) the
+    deletions happen, stale temporary files go and ``parts`` is created; without it
+    nothing is changed (the checks only, before the folder exists).
     """
     parts = out / "parts"
     done: set[str] = set()
+    chunks = saved_chunks(out)
+    if chunks and not (resume or overwrite):
+        name, step = chunks[0]
+        parser.error(
+            f"--out {out}: holds episodes in progress ({out / CHUNKS / name}, step {step}); "
+            "pass --resume to continue them or --overwrite to start over"
+        )
+    if chunks and overwrite and prepare:
+        remove_chunks(out)
     if parts.is_dir():
         existing = {p.name for p in parts.glob("*.jsonl")}
         for name in sorted(existing):
@@ -641,3 +656,209 @@ def load_results(parser, folder: str) -> tuple[list[dict], dict | None]:
     except ManifestError as err:
         parser.error(f"{err}; move it away to report without it")
     return [rec for _, rec in numbered], manifest
+
+
+# --------------------------------------------------------------------------------------
+# Chunk files: the episodes of a program that is still running
+# --------------------------------------------------------------------------------------
+CHUNKS = "chunks"
+# The layout of a chunk file; a reader refuses (and a run recomputes) any other.
+CHUNK_FORMAT = "into-bench-chunk-1"
+_CHUNK_JSON = re.compile(r"^step-(\d{8})\.json$")
+
+
+def chunk_folder(out: Path, name: str) -> Path:
+    """Where the chunk files of the program ``name`` go: ``out/chunks/name``."""
+    return Path(out) / CHUNKS / name
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Makes the folder's entries (a rename) durable, where the system allows it."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def save_chunk(folder: Path, step: int, leaves: Sequence[Any], meta: dict) -> Path:
+    """Saves a program's episode carry after ``step`` loop iterations; returns the
+    sidecar's path.
+
+    ``step-<step>.npz`` holds the carry's leaves (``leaf_00000``, ... in the order of
+    ``jax.tree.leaves``), ``step-<step>.json`` its description: ``meta`` (what made it:
+    the fingerprint, the times so far), the step, the npz's size and sha256 and each
+    leaf's shape and dtype. Each is written through a temporary file, fsync'ed and
+    renamed (:func:`atomic_write`), the npz first: the sidecar, written last, makes the
+    chunk count, so a chunk is complete or absent. Only then are the folder's other
+    chunk files deleted (the newest complete one is kept).
+    """
+    import numpy as np
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = f"step-{int(step):08d}"
+    arrays = [np.asarray(a) for a in leaves]
+    buf = io.BytesIO()
+    np.savez(buf, **{f"leaf_{i:05d}": a for i, a in enumerate(arrays)})
+    data = buf.getvalue()
+    atomic_write(folder / f"{stem}.npz", data)
+    side = dict(
+        meta,
+        format=CHUNK_FORMAT,
+        step=int(step),
+        npz=f"{stem}.npz",
+        bytes=len(data),
+        sha256=hashlib.sha256(data).hexdigest(),
+        leaves=[[list(a.shape), a.dtype.str] for a in arrays],
+    )
+    atomic_write(folder / f"{stem}.json", dumps(side, indent=1, sort_keys=True) + "\n")
+    _fsync_folder(folder)
+    keep = {f"{stem}.npz", f"{stem}.json"}
+    for path in folder.glob("step-*"):
+        if path.name not in keep and not path.name.endswith(".tmp"):
+            path.unlink(missing_ok=True)
+    return folder / f"{stem}.json"
+
+
+class Chunk(NamedTuple):
+    """A saved carry: ``step`` (loop iterations run), ``leaves`` (NumPy arrays),
+    ``meta`` (its sidecar) and ``path`` (the npz)."""
+
+    step: int
+    leaves: list
+    meta: dict
+    path: Path
+
+
+def chunk_steps(folder: Path) -> list[int]:
+    """The steps of the sidecars in ``folder``, newest first (none: ``[]``)."""
+    if not Path(folder).is_dir():
+        return []
+    found = (_CHUNK_JSON.match(p.name) for p in Path(folder).iterdir())
+    return sorted((int(m.group(1)) for m in found if m), reverse=True)
+
+
+def load_chunk(
+    folder: Path,
+    made_with: dict,
+    leaves: Sequence[tuple[tuple[int, ...], str]],
+    report=None,
+) -> Chunk | None:
+    """The newest chunk in ``folder`` that is complete, intact and of this program;
+    ``None`` where there is none.
+
+    ``made_with``: what the program's fingerprint is made of (settings, code, versions,
+    device), compared with the sidecar's; ``leaves``: the ``(shape, dtype.str)`` of each
+    leaf of the program's carry. A chunk that fails a check (its sidecar not JSON, its
+    npz missing, truncated or of another sha256, other arrays, another fingerprint) is
+    reported as one line through ``report(line)`` and skipped, so the next older one,
+    or step 0, is used instead: a damaged file is never read as good.
+    """
+    import numpy as np
+
+    folder = Path(folder)
+    remove_stale_tmp(folder)
+    want = fingerprint(made_with)
+    for step in chunk_steps(folder):
+        side_path = folder / f"step-{step:08d}.json"
+        try:
+            side = json.loads(side_path.read_text(encoding="utf-8"))
+            problem = None if isinstance(side, dict) else "not a JSON object"
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            side, problem = {}, f"not readable as JSON ({type(err).__name__}: truncated or corrupt)"
+        if problem is None:
+            problem = _chunk_problem(folder, step, side, want, made_with, leaves)
+        if isinstance(problem, str):
+            if report is not None:
+                report(f"{side_path}: {problem}; not used")
+            continue
+        data = problem  # the npz's bytes, checked
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            arrays = [npz[f"leaf_{i:05d}"] for i in range(len(leaves))]
+        return Chunk(step=step, leaves=arrays, meta=side, path=folder / side["npz"])
+    return None
+
+
+def _chunk_problem(folder, step, side, want, made_with, leaves) -> str | bytes:
+    """What is wrong with a chunk (a line), or its npz's bytes where nothing is."""
+    import numpy as np
+
+    if side.get("format") != CHUNK_FORMAT or side.get("step") != step:
+        return f"not a chunk file of this layout ({CHUNK_FORMAT}, step {step})"
+    if side.get("fingerprint") != want:
+        theirs = side.get("made_with") if isinstance(side.get("made_with"), dict) else {}
+        differ = sorted(
+            k for k in set(theirs) | set(made_with) if theirs.get(k) != made_with.get(k)
+        )
+        return f"made by another program (other {', '.join(differ) or 'settings'})"
+    npz = folder / str(side.get("npz"))
+    if npz.parent != folder or not npz.is_file():
+        return f"its data file {npz.name} is missing"
+    data = npz.read_bytes()
+    if len(data) != side.get("bytes"):
+        return f"{npz.name} is truncated or corrupt ({len(data)} bytes, not {side.get('bytes')})"
+    if hashlib.sha256(data).hexdigest() != side.get("sha256"):
+        return f"{npz.name} is corrupt (its sha256 differs from the sidecar's)"
+    expect = [[list(shape), str(dtype)] for shape, dtype in leaves]
+    if side.get("leaves") != expect:
+        return f"{npz.name} holds other arrays than this program's carry"
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as f:
+            names = sorted(f.files)
+            got = [[list(f[n].shape), f[n].dtype.str] for n in names]
+    except (ValueError, OSError, EOFError) as err:
+        return f"{npz.name} is not a readable npz ({type(err).__name__})"
+    if names != [f"leaf_{i:05d}" for i in range(len(leaves))] or got != expect:
+        return f"{npz.name} holds other arrays than this program's carry"
+    return data
+
+
+def remove_chunks(out: Path, name: str | None = None) -> None:
+    """Deletes the chunk files of the program ``name`` (``None``: all of ``out``)."""
+    target = Path(out) / CHUNKS if name is None else chunk_folder(out, name)
+    if target.is_dir() and not target.is_symlink():
+        shutil.rmtree(target)
+    with contextlib.suppress(OSError):
+        (Path(out) / CHUNKS).rmdir()  # only where empty
+
+
+def saved_chunks(out: Path) -> list[tuple[str, int]]:
+    """``[(program name, step)]`` of the chunk files in ``out`` (each program's newest)."""
+    root = Path(out) / CHUNKS
+    if not root.is_dir():
+        return []
+    found = []
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        steps = chunk_steps(folder)
+        if steps:
+            found.append((folder.name, steps[0]))
+    return found
+
+
+_CODE: list[str] = []
+
+
+def code_fingerprint() -> str:
+    """sha256 (16 hex digits) of the source that makes the episodes: every ``.py`` and
+    ``.xml`` file of the ``into_jax`` package (the bundled tasks included) and this
+    package's ``runner.py``; found without importing them (so without JAX)."""
+    if not _CODE:
+        digest = hashlib.sha256()
+        found = importlib.util.find_spec("into_jax")
+        roots = list(found.submodule_search_locations or []) if found else []
+        files = []
+        for root in roots:
+            for base, dirs, names in os.walk(root, followlinks=True):
+                dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+                files += [
+                    (os.path.relpath(os.path.join(base, n), root), os.path.join(base, n))
+                    for n in names
+                    if n.endswith((".py", ".xml"))
+                ]
+        files.append(("into_jax_benchmarks/runner.py", str(Path(__file__).with_name("runner.py"))))
+        for rel, path in sorted(files):
+            digest.update(rel.encode() + b"\0" + Path(path).read_bytes() + b"\0")
+        _CODE.append(digest.hexdigest()[:16])
+    return _CODE[0]

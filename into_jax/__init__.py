@@ -66,16 +66,29 @@ from into_jax.ilqg import ILQGResult
 from into_jax.inspection import Reweighted, inspect_step, reweight
 from into_jax.methods import hyperparameters, make_controller
 from into_jax.methods import names as method_names
-from into_jax.mpc import EpisodeResult, make_mpc_step, run_episode, run_episodes, seed_inputs
+from into_jax.mpc import (
+    EpisodeCarry,
+    EpisodeResult,
+    advance_episode,
+    advance_episodes,
+    finish_episode,
+    make_mpc_step,
+    run_episode,
+    run_episodes,
+    seed_inputs,
+    start_episode,
+    start_episodes,
+)
 from into_jax.problem import Problem
 from into_jax.render import render_frames
 from into_jax.rollout import Trajectory
 from into_jax.sampling import SamplerInfo, StepSamples
-from into_jax.sharding import run_episodes_sharded
+from into_jax.sharding import advance_episodes_sharded, run_episodes_sharded
 from into_jax.task import Task, make_task
 
 __all__ = [
     "Controller",
+    "EpisodeCarry",
     "EpisodeResult",
     "ILQGResult",
     "PlanState",
@@ -86,8 +99,12 @@ __all__ = [
     "StepSamples",
     "Task",
     "Trajectory",
+    "advance_episode",
+    "advance_episodes",
+    "advance_episodes_sharded",
     "compiler_options",
     "enable_compilation_cache",
+    "finish_episode",
     "hyperparameters",
     "inspect_step",
     "make_controller",
@@ -101,5 +118,7 @@ __all__ = [
     "run_episodes_sharded",
     "seed_inputs",
     "shift_plan",
+    "start_episode",
+    "start_episodes",
 ]
 __version__ = "0.1.0"

@@ -6,6 +6,14 @@
   criterion has held for ``success_hold_steps`` consecutive steps, so cost is only
   counted until completion; under ``vmap`` the loop runs until every seed is done
   or the budget is spent.
+* The same episode in chunks: :func:`start_episode` builds the loop's carry
+  (:class:`EpisodeCarry`), :func:`advance_episode` runs up to ``max_steps`` more
+  control steps of it (``max_steps`` may be traced, so one compiled program serves
+  every chunk), :func:`finish_episode` turns a carry into the :class:`EpisodeResult`.
+  The carry is a pytree of arrays that can be saved between chunks; an episode run
+  in chunks is the episode run whole, bit for bit (the same loop body, stopped and
+  continued). :func:`start_episodes` and :func:`advance_episodes` are the same over
+  seeds.
 
 The plant is the task's own MJX control step; the executed cost is the smooth
 running cost ``l(x_t, u_t)`` (the objective all methods share).
@@ -154,16 +162,26 @@ def nominal_reused(info: Any) -> jax.Array:
     return jnp.asarray(getattr(inner, "nominal_reused", False), bool)
 
 
-class _EpisodeCarry(NamedTuple):
-    """The carry of :func:`run_episode`'s ``while_loop`` (one control step per trip).
+class EpisodeCarry(NamedTuple):
+    """The state of an episode between control steps: the carry of the episode's
+    ``while_loop`` (one control step per trip), and what :func:`advance_episode`
+    takes and returns. Shapes of one episode (a batch of episodes adds leading axes).
 
     Attributes:
-      t: control steps run. x: the plant's state ``[nx]``. ctrl: the controller's
-      state. key: the PRNG key still to split. hold: consecutive steps of success.
-      done: success held for ``success_hold_steps`` (and no failure). failed:
-      ``task.failure`` fired. broken: the plant state became non-finite. total: cost
-      so far. guards: steps with a guard. reused: steps that reused the predicted
-      nominal. X, U, costs, diag: the rows of :class:`EpisodeResult` filled so far.
+      t: control steps run ``[]`` int32.
+      x: the plant's state ``[nx]``.
+      ctrl: the controller's state (e.g. a :class:`~into_jax.controller.PlanState`).
+      key: the PRNG key still to split ``[2]``.
+      hold: consecutive steps of success ``[]`` int32.
+      done: success held for ``success_hold_steps`` (and no failure) ``[]`` bool.
+      failed: ``task.failure`` fired ``[]`` bool.
+      broken: the plant state became non-finite ``[]`` bool.
+      total: cost so far ``[]``.
+      guards: steps with a guard ``[]`` int32.
+      reused: steps that reused the predicted nominal ``[]`` int32.
+      X: states ``[N+1, nx]``; U: controls ``[N, nu]``; costs: running costs ``[N]``;
+        diag: :class:`StepDiagnostics` rows ``[N]``: the rows of
+        :class:`EpisodeResult` filled so far (``N``: the budget).
     """
 
     t: jax.Array
@@ -238,12 +256,12 @@ def _initial_carry(
     key: jax.Array,
     N: int,
     U0: jax.Array | None = None,
-) -> _EpisodeCarry:
+) -> EpisodeCarry:
     """The loop's carry before the first control step."""
     task.check_state(x0, "x0")
     x0 = as_state(x0, "x0")
     dtype = x0.dtype
-    return _EpisodeCarry(
+    return EpisodeCarry(
         t=jnp.zeros((), jnp.int32),
         x=x0,
         ctrl=controller.init(U0),
@@ -262,16 +280,31 @@ def _initial_carry(
     )
 
 
-def _episode_loop(
-    task: Task, controller: Controller, N: int, carry: _EpisodeCarry
-) -> EpisodeResult:
-    """Runs the control steps from ``carry`` until completion or the budget ``N``."""
+def _loop(
+    task: Task,
+    controller: Controller,
+    N: int,
+    carry: EpisodeCarry,
+    max_steps: jax.Array | int | None = None,
+) -> EpisodeCarry:
+    """Runs control steps from ``carry`` until completion or the budget ``N`` (and, with
+    ``max_steps``, at most that many more steps). The body is the same either way, so
+    an episode stopped and continued is the episode run whole."""
     dtype = carry.x.dtype
 
-    def cond(c: _EpisodeCarry) -> jax.Array:
-        return (c.t < N) & ~c.done & ~c.broken
+    if max_steps is None:
 
-    def body(c: _EpisodeCarry) -> _EpisodeCarry:
+        def cond(c: EpisodeCarry) -> jax.Array:
+            return (c.t < N) & ~c.done & ~c.broken
+
+    else:
+        t0 = carry.t
+
+        def cond(c: EpisodeCarry) -> jax.Array:
+            # (a difference, not t0 + max_steps: no overflow for a large bound)
+            return (c.t < N) & ~c.done & ~c.broken & (c.t - t0 < max_steps)
+
+    def body(c: EpisodeCarry) -> EpisodeCarry:
         key, sub = jax.random.split(c.key)
         u, ctrl, info = controller.step(c.ctrl, c.x, sub)
         x_next, features = task.step_with_data(c.x, u)
@@ -281,7 +314,7 @@ def _episode_loop(
         cost = task.running_cost(c.x, u).astype(dtype)
         hold = jnp.where(task.success(x_next), c.hold + 1, 0)
         t = c.t
-        return _EpisodeCarry(
+        return EpisodeCarry(
             t=t + 1,
             x=x_next,
             ctrl=ctrl,
@@ -301,10 +334,30 @@ def _episode_loop(
             ),
         )
 
-    c = jax.lax.while_loop(cond, body, carry)
+    return jax.lax.while_loop(cond, body, carry)
+
+
+def _episode_loop(task: Task, controller: Controller, N: int, carry: EpisodeCarry) -> EpisodeResult:
+    """Runs the control steps from ``carry`` until completion or the budget ``N``."""
+    return finish_episode(_loop(task, controller, N, carry))
+
+
+def finish_episode(carry: EpisodeCarry) -> EpisodeResult:
+    """The :class:`EpisodeResult` of an episode's carry; pure and jittable.
+
+    Any carry will do: a finished episode's gives its result, an unfinished one's the
+    steps run so far (``steps`` of them; ``success`` false until the criterion held).
+    A batch of carries (leading axes, e.g. ``[S]`` from :func:`start_episodes`) gives
+    a batch of results.
+
+    Raises:
+      TypeError: ``carry`` is not an :class:`EpisodeCarry`.
+    """
+    _check_carry(carry)
+    c = carry
     # Rows after completion hold the final state, so plots need no masking.
-    idx = jnp.arange(N + 1)
-    X = jnp.where((idx <= c.t)[:, None], c.X, c.x)
+    idx = jnp.arange(c.X.shape[-2])
+    X = jnp.where((idx <= c.t[..., None])[..., None], c.X, c.x[..., None, :])
     return EpisodeResult(
         X=X,
         U=c.U,
@@ -318,6 +371,102 @@ def _episode_loop(
         diagnostics=c.diag,
         nominal_reused_steps=c.reused,
     )
+
+
+def _check_carry(carry: Any) -> None:
+    if not isinstance(carry, EpisodeCarry):
+        raise TypeError(
+            f"carry: expected an EpisodeCarry (from start_episode or start_episodes), got "
+            f"{type(carry).__name__}"
+        )
+
+
+def _check_max_steps(max_steps: Any) -> None:
+    """A bound of control steps: an integer >= 0, or a traced integer scalar."""
+    if isinstance(max_steps, (bool, np.bool_)):
+        raise TypeError(f"max_steps: expected an integer >= 0, got {max_steps!r}")
+    if isinstance(max_steps, (int, np.integer)):
+        if max_steps < 0:
+            raise ValueError(f"max_steps: must be >= 0, got {max_steps}")
+        return
+    dtype = getattr(max_steps, "dtype", None)
+    if dtype is None or not jnp.issubdtype(dtype, jnp.integer) or jnp.ndim(max_steps) != 0:
+        raise TypeError(
+            f"max_steps: expected an integer >= 0 or an integer scalar array, got {max_steps!r:.80}"
+        )
+
+
+def start_episode(
+    task: Task,
+    controller: Controller,
+    x0: jax.Array,
+    key: jax.Array,
+    num_steps: int | None = None,
+    U0: jax.Array | None = None,
+) -> EpisodeCarry:
+    """The carry of an episode before its first control step; pure and jittable.
+
+    ``finish_episode(advance_episode(task, controller, start_episode(...), N))`` is
+    :func:`run_episode` with the same arguments.
+
+    Args:
+      task, controller, x0, key, num_steps, U0: as for :func:`run_episode`
+        (``num_steps``, static, sets the shapes of the carry's rows ``[N]``).
+    """
+    N = _num_steps(task, num_steps)
+    return _initial_carry(task, controller, x0, key, N, U0)
+
+
+def start_episodes(
+    task: Task,
+    controller: Controller,
+    x0s: jax.Array,
+    keys: jax.Array,
+    num_steps: int | None = None,
+) -> EpisodeCarry:
+    """:func:`start_episode` over seeds: ``x0s: [S, nx]``, ``keys: [S, 2]`` give a carry
+    with leading axis ``S`` in every leaf (the batched carry :func:`run_episodes`
+    enters its loop with; see there)."""
+    N = _num_steps(task, num_steps)
+    return jax.vmap(lambda x0, key: _initial_carry(task, controller, x0, key, N))(x0s, keys)
+
+
+def advance_episode(
+    task: Task, controller: Controller, carry: EpisodeCarry, max_steps: jax.Array | int
+) -> EpisodeCarry:
+    """Runs up to ``max_steps`` more control steps of an episode; pure and jittable.
+
+    The episode stops earlier where it is complete, failed for good (the plant's state
+    non-finite) or at its budget ``N`` (the carry's ``U.shape[0]``); a finished
+    episode's carry comes back unchanged. Chunks of any lengths give the episode run
+    whole, bit for bit. ``max_steps`` may be a traced integer (a ``jit`` argument), so
+    that one compiled program runs every chunk.
+
+    Args:
+      task, controller: as for :func:`run_episode` (the carry's own).
+      carry: an :class:`EpisodeCarry` of one episode (:func:`start_episode`, or an
+        earlier call's result).
+      max_steps: how many control steps at most: an integer >= 0 ``[]``.
+
+    Raises:
+      TypeError: ``carry`` is not an :class:`EpisodeCarry`, or ``max_steps`` is not
+        an integer.
+      ValueError: a concrete ``max_steps`` below 0.
+    """
+    _check_carry(carry)
+    _check_max_steps(max_steps)
+    return _loop(task, controller, carry.U.shape[0], carry, max_steps)
+
+
+def advance_episodes(
+    task: Task, controller: Controller, carry: EpisodeCarry, max_steps: jax.Array | int
+) -> EpisodeCarry:
+    """:func:`advance_episode` over seeds: ``carry`` with leading axis ``S`` (from
+    :func:`start_episodes`), one ``max_steps`` for all. Under ``vmap`` the loop runs
+    until every episode has run ``max_steps`` more steps or is finished."""
+    _check_carry(carry)
+    _check_max_steps(max_steps)
+    return jax.vmap(lambda c: advance_episode(task, controller, c, max_steps))(carry)
 
 
 def run_episode(

@@ -14,6 +14,10 @@ Usage (inside ``jax.jit``; the inputs may be placed with :func:`seed_sharding`):
 
     devices = jax.devices()
     fn = jax.jit(lambda x0s, keys: run_episodes_sharded(task, ctrl, x0s, keys, devices=devices))
+
+Episodes in chunks (:func:`into_jax.mpc.advance_episode`) split the same way:
+:func:`advance_episodes_sharded` advances a carry whose seeds (padded with
+:func:`pad_seeds` to a multiple of the device count) are split over the devices.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from into_jax.controller import Controller
-from into_jax.mpc import EpisodeResult, run_episodes
+from into_jax.mpc import EpisodeCarry, EpisodeResult, advance_episodes, run_episodes
 from into_jax.task import Task
 
 AXIS = "seeds"
@@ -66,8 +70,15 @@ def padded_size(num_seeds: int, num_devices: int) -> int:
     return -(-num_seeds // num_devices) * num_devices
 
 
-def _pad(a: jax.Array, size: int) -> jax.Array:
+def pad_seeds(a: jax.Array, size: int) -> jax.Array:
+    """``a`` ``[S, ...]`` padded to ``[size, ...]`` with copies of its last row.
+
+    Raises:
+      ValueError: ``size`` below ``S``.
+    """
     extra = size - a.shape[0]
+    if extra < 0:
+        raise ValueError(f"size: must be >= the {a.shape[0]} rows of a, got {size}")
     if extra == 0:
         return a
     return jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)], axis=0)
@@ -115,7 +126,7 @@ def run_episodes_sharded(
     sharded = jax.shard_map(
         local, mesh=mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False
     )
-    out = sharded(_pad(x0s, size), _pad(keys, size))
+    out = sharded(pad_seeds(x0s, size), pad_seeds(keys, size))
     # Dropping the padding leaves S rows, which need not divide over the mesh: the
     # results (small) are replicated, so that no uneven sharding reaches the output
     # (jax 0.9.2 raises IndivisibleError recovering one under jit).
@@ -123,3 +134,48 @@ def run_episodes_sharded(
     return jax.tree_util.tree_map(
         lambda a: jax.lax.with_sharding_constraint(a[:S], replicated), out
     )
+
+
+def advance_episodes_sharded(
+    task: Task,
+    controller: Controller,
+    carry: EpisodeCarry,
+    max_steps: jax.Array | int,
+    devices: Sequence[Any] | int | None = None,
+) -> EpisodeCarry:
+    """:func:`into_jax.mpc.advance_episodes` with the seeds split over ``devices``.
+
+    Each device runs the chunk of its own seeds with no communication, as in
+    :func:`run_episodes_sharded`; with one device this is ``advance_episodes``.
+
+    Args:
+      task, controller, max_steps: as for ``advance_episodes``.
+      carry: an :class:`~into_jax.mpc.EpisodeCarry` with leading axis ``S``, a
+        multiple of the device count (pad the seeds' ``x0s`` and ``keys`` with
+        :func:`pad_seeds` to :func:`padded_size` before
+        :func:`~into_jax.mpc.start_episodes`, and drop the padding rows after).
+      devices: ``None`` (all visible devices), a count, or a sequence of devices.
+
+    Raises:
+      ValueError: ``S`` is not a multiple of the device count.
+    """
+    mesh = seed_mesh(devices)
+    n_dev = mesh.devices.size
+    if n_dev == 1:
+        return advance_episodes(task, controller, carry, max_steps)
+    S = carry.t.shape[0]
+    if S % n_dev:
+        raise ValueError(
+            f"carry: its {S} episodes do not divide over {n_dev} devices; pad the seeds to "
+            f"{padded_size(S, n_dev)} with pad_seeds before start_episodes"
+        )
+    spec = PartitionSpec(AXIS)
+
+    def local(carry_local, bound):
+        return advance_episodes(task, controller, carry_local, bound)
+
+    # check_vma=False: as in run_episodes_sharded.
+    sharded = jax.shard_map(
+        local, mesh=mesh, in_specs=(spec, PartitionSpec()), out_specs=spec, check_vma=False
+    )
+    return sharded(carry, jnp.asarray(max_steps, jnp.int32))
