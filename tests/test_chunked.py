@@ -427,7 +427,14 @@ CHILD = textwrap.dedent(
 )
 
 
-def test_sigterm_saves_the_chunk_in_flight_and_resume_continues(runs, tmp_path, capsys):
+@pytest.mark.parametrize(
+    "signum",
+    [signal.SIGTERM, pytest.param(signal.SIGKILL, marks=pytest.mark.slow)],
+    ids=["SIGTERM", "SIGKILL"],
+)
+def test_a_stopped_process_loses_at_most_a_chunk_and_resume_continues(
+    signum, runs, tmp_path, capsys
+):
     one = runs[0]
     out = tmp_path / "o"
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
@@ -443,22 +450,29 @@ def test_sigterm_saves_the_chunk_in_flight_and_resume_continues(runs, tmp_path, 
     try:
         line = proc.stdout.readline()  # the first chunk is saved
         assert line.startswith("saved "), proc.stderr.read()[-3000:]
-        proc.send_signal(signal.SIGTERM)  # during the sleep after the save
+        proc.send_signal(signum)  # during the sleep after the save
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 143, err[-3000:]
-    assert "Traceback" not in err
-    line = error_line(err)
-    assert line.startswith("into-bench run: terminated (SIGTERM); 0 of 2 parts are in")
-    assert "episodes in progress are saved at step 1 (" in line
-    assert store.chunk_steps(out / "chunks" / "cartpole__mppi+1") == [1]
+    folder = out / "chunks" / "cartpole__mppi+1"
+    if signum == signal.SIGTERM:  # stopped as Ctrl-C stops it, with its own status
+        assert proc.returncode == 143, err[-3000:]
+        assert "Traceback" not in err
+        line = error_line(err)
+        assert line.startswith("into-bench run: terminated (SIGTERM); 0 of 2 parts are in")
+        assert "episodes in progress are saved at step 1 (" in line
+    else:  # killed: nothing ran after the save; what a kill in the next save leaves
+        assert proc.returncode == -signal.SIGKILL
+        (folder / "step-00000002.npz").write_bytes(b"PK\x03\x04 cut short")  # no sidecar
+        (folder / "step-00000002.json.4194303.0123abcd.tmp").write_text('{"step": 2,')
+    assert store.chunk_steps(folder) == [1]
     with cli.lock_folder(cli.build_parser(), out):  # released
         pass
     assert cli.main([*RUN, "--chunk-steps", "5", "--out", str(out), "--resume"]) == 0
-    assert "continuing at step 1 of 12" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "continuing at step 1 of 12" in err and "not used" not in err
     assert _episodes(out) == _episodes(one)
 
 
