@@ -352,6 +352,9 @@ ADDED_LATER: dict[str, Any] = {
     "proposal_share": 0.0,
     "polish": False,
     "use_ilqg": False,
+    # The samplers' and CEM's plans over spline knots (None: a control at every step).
+    "knots": None,
+    "interpolation": "cubic",
 }
 
 

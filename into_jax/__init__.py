@@ -56,6 +56,7 @@ from into_jax import (  # noqa: F401
     sampling,
     sharding,
     small_linalg,
+    splines,
     task,
     temperature,
     weights,

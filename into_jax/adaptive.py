@@ -67,6 +67,8 @@ def into_adaptive(
     sample_around: str = "previous",
     covariance: str = "quu",
     ilqg: ILQGParams | None = None,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> dict:
     """InTO with an ESS-targeted ``lambda`` and the agreement rule for ``k``, ``beta``.
 
@@ -81,6 +83,11 @@ def into_adaptive(
       noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
+      knots: beyond the paper: ``None`` (a control at every step) or an integer in
+        ``[2, T]``: the samples are drawn over that many spline knots (hydrax's and
+        MJPC's plans); see :func:`into_jax.sampling.sampler_controller`.
+      interpolation: the spline through the knots: ``"zero"``, ``"linear"`` or
+        ``"cubic"`` (natural cubic, the default).
     """
     return dict(
         num_samples=num_samples,
@@ -97,4 +104,6 @@ def into_adaptive(
         sample_around=sample_around,
         covariance=covariance,
         ilqg=ilqg,
+        knots=knots,
+        interpolation=interpolation,
     )

@@ -17,6 +17,13 @@ narrows while the plan is consistent and widens again only through the shift and
 Samples with a non-finite cost are never elites (``+inf`` cost); if fewer than
 ``num_elites`` are finite, the round keeps its mean and std and
 ``info.fallback`` is set: NaN never reaches a control.
+
+Over spline knots (``knots=n``, :mod:`into_jax.splines`; as hydrax's CEM) each round
+draws knot values ``theta_i = m + s * z_i`` (``z_i ~ N(0, I) [n, nu]``) around the
+least-squares knots of the mean and std, ``m = Phi^+ U`` and ``s = Phi^+ std``, plays
+``V_i = clip(Phi theta_i)``, and fits the elites' knots ``Phi^+ V_i``; the mean and std
+it carries are their per-step interpolations, shifted as above. ``knots = T`` is the
+per-step CEM.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from into_jax import splines
 from into_jax.checks import check_int, check_positive
 from into_jax.controller import Controller, shift_plan
 from into_jax.precision import precise
@@ -85,6 +93,8 @@ def cem(
     min_std: float = 0.05,
     iterations: int = 1,
     alpha: float = 0.0,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> Controller:
     """The CEM controller.
 
@@ -96,6 +106,9 @@ def cem(
       min_std: floor of the standard deviation, ``0 < min_std <= sqrt(noise_sigma)``.
       iterations: rounds per control step ``>= 1``.
       alpha: smoothing towards the previous mean and std, in ``[0, 1)``.
+      knots: ``None`` (a control at every step) or an integer in ``[2, T]``: sample
+        over that many spline knots (module docstring).
+      interpolation: ``"zero"``, ``"linear"`` or ``"cubic"`` (natural cubic, the default).
     """
     num_samples = check_int("num_samples", num_samples, minimum=2)
     num_elites = check_int("num_elites", num_elites)
@@ -123,6 +136,7 @@ def cem(
         raise TypeError(f"alpha: expected a number in [0, 1), got {alpha!r}") from err
     if not 0.0 <= alpha < 1.0:
         raise ValueError(f"alpha: must be in [0, 1), got {alpha}")
+    basis = splines.make_basis(task.horizon, knots, interpolation)
 
     def init(U0: Any = None) -> CEMState:
         std = jnp.broadcast_to(max_std, (task.horizon, task.nu))
@@ -133,17 +147,30 @@ def cem(
 
     def round_(x: jax.Array, carry: _Round, key: jax.Array) -> _Round:
         U, std = carry.U, carry.std
-        z = jax.random.normal(key, (num_samples, *U.shape), U.dtype)
-        V = task.clip_controls(U + std * z).at[0].set(U)
+        hi = max_std.astype(U.dtype)
+        if basis is None:
+            z = jax.random.normal(key, (num_samples, *U.shape), U.dtype)
+            V = task.clip_controls(U + std * z).at[0].set(U)
+        else:  # the Gaussian over the knots of the mean and std
+            m = splines.project(basis, U)
+            s = jnp.clip(splines.project(basis, std), min_std, hi)
+            z = jax.random.normal(key, (num_samples, *m.shape), U.dtype)
+            V = task.clip_controls(splines.interpolate(basis, (m + s * z).at[0].set(m)))
         S = rollout_batch(task, x, V).inference_cost
         finite = jnp.isfinite(S)
         S_ok = jnp.where(finite, S, jnp.inf)
         neg, idx = jax.lax.top_k(-S_ok, num_elites)
-        E = V[idx]
+        E = V[idx] if basis is None else splines.project(basis, V[idx])
         ok = jnp.sum(finite) >= num_elites
         mean_e, std_e = jnp.mean(E, axis=0), jnp.std(E, axis=0)
-        U_new = (1 - alpha) * mean_e + alpha * U
-        std_new = jnp.clip((1 - alpha) * std_e + alpha * std, min_std, max_std.astype(U.dtype))
+        if basis is None:
+            U_new = (1 - alpha) * mean_e + alpha * U
+            std_new = jnp.clip((1 - alpha) * std_e + alpha * std, min_std, hi)
+        else:
+            m_new = (1 - alpha) * mean_e + alpha * m
+            s_new = jnp.clip((1 - alpha) * std_e + alpha * s, min_std, hi)
+            U_new = task.clip_controls(splines.interpolate(basis, m_new))
+            std_new = jnp.clip(splines.interpolate(basis, s_new), min_std, hi)
         U_new = jnp.where(ok, U_new, U)
         std_new = jnp.where(ok, std_new, std)
         excluded = jnp.sum(~finite).astype(jnp.int32)

@@ -86,7 +86,8 @@ def reweight(
     (``samples.proposal`` and ``samples.share``: a changed ``beta`` moves the target
     ``C``, not the distribution the samples came from) and iLQG's solution stay those
     of the step; only :func:`into_jax.sampler.log_weights` is recomputed, with the raw
-    temperature. ``None`` keeps the step's value. ``k > 0`` needs iLQG
+    temperature, over the knots where the samples were drawn over knots
+    (``samples.knots``). ``None`` keeps the step's value. ``k > 0`` needs iLQG
     (``samples.ilqg``) with a valid Hessian.
     """
     lam = samples.lambda_ if lambda_ is None else jnp.asarray(lambda_, samples.V.dtype)
@@ -109,6 +110,7 @@ def reweight(
         precision_c,
         proposal=samples.proposal,
         share=samples.share,
+        knots=samples.knots,
     )
     w, _ = weights.normalize(logw)
     return Reweighted(

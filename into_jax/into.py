@@ -54,6 +54,8 @@ def into(
     proposal_feedback: bool = True,
     polish: bool = False,
     ilqg: ILQGParams | None = None,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> dict:
     """InTO: iLQG, then the KL-control step towards ``N(u_iLQG, beta Quu^-1)``.
 
@@ -86,6 +88,11 @@ def into(
       (These seven are beyond the paper; :func:`into_jax.sampling.sampler_controller`.)
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
+      knots: beyond the paper: ``None`` (a control at every step) or an integer in
+        ``[2, T]``: the samples are drawn over that many spline knots (hydrax's and
+        MJPC's plans); see :func:`into_jax.sampling.sampler_controller`.
+      interpolation: the spline through the knots: ``"zero"``, ``"linear"`` or
+        ``"cubic"`` (natural cubic, the default).
     """
     return dict(
         num_samples=num_samples,
@@ -106,4 +113,6 @@ def into(
         proposal_share=proposal_share,
         proposal_feedback=proposal_feedback,
         polish=polish,
+        knots=knots,
+        interpolation=interpolation,
     )

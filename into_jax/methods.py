@@ -395,7 +395,7 @@ def valid_keys(method: str) -> tuple[str, ...]:
     Examples:
       >>> from into_jax.methods import valid_keys
       >>> valid_keys("naive")
-      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'iterations', 'mu_init', ...)
+      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'knots', 'interpolation', ...)
     """
     _check_method(method)
     sig = inspect.signature(METHODS[method])

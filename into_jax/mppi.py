@@ -21,6 +21,8 @@ def mppi(
     ess_target: float | None = None,
     candidates: bool = False,
     temperature: str = "raw",
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> dict:
     """The MPPI controller: ``mppi(task, **hyperparameters)``.
 
@@ -35,6 +37,11 @@ def mppi(
         itself (zero noise); see :func:`into_jax.sampling.sampler_controller`.
       temperature: ``"raw"`` (``lambda_`` as given) or ``"normalized"`` (``lambda_``
         dimensionless, relative to the step's cost spread; beyond the paper).
+      knots: beyond the paper: ``None`` (a control at every step) or an integer in
+        ``[2, T]``: the samples are drawn over that many spline knots (hydrax's and
+        MJPC's plans); see :func:`into_jax.sampling.sampler_controller`.
+      interpolation: the spline through the knots: ``"zero"``, ``"linear"`` or
+        ``"cubic"`` (natural cubic, the default).
     """
     return dict(
         num_samples=num_samples,
@@ -45,4 +52,6 @@ def mppi(
         ess_target=ess_target,
         candidates=candidates,
         temperature=temperature,
+        knots=knots,
+        interpolation=interpolation,
     )

@@ -21,6 +21,8 @@ def naive(
     noise_sigma: Any = 0.25,
     candidates: bool = False,
     ilqg: ILQGParams | None = None,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> dict:
     """The naive combination controller: ``naive(task, **hyperparameters)``.
 
@@ -33,6 +35,11 @@ def naive(
         plan and ``u_iLQG`` (zero noise); see :func:`into_jax.sampling.sampler_controller`.
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
+      knots: beyond the paper: ``None`` (a control at every step) or an integer in
+        ``[2, T]``: the samples are drawn over that many spline knots (hydrax's and
+        MJPC's plans); see :func:`into_jax.sampling.sampler_controller`.
+      interpolation: the spline through the knots: ``"zero"``, ``"linear"`` or
+        ``"cubic"`` (natural cubic, the default).
     """
     return dict(
         num_samples=num_samples,
@@ -43,4 +50,6 @@ def naive(
         sample_around="ilqg",
         candidates=candidates,
         ilqg=ilqg,
+        knots=knots,
+        interpolation=interpolation,
     )

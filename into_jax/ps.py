@@ -40,6 +40,8 @@ def ps(
     proposal_feedback: bool = True,
     beta: float = 1.0,
     ilqg: ILQGParams | None = None,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> dict:
     """The predictive-sampling controller: ``ps(task, **hyperparameters)``.
 
@@ -56,6 +58,11 @@ def ps(
       beta: the scale of that distribution's covariance (``> 0``).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults; used with
         ``use_ilqg``).
+      knots: beyond the paper: ``None`` (a control at every step) or an integer in
+        ``[2, T]``: the samples are drawn over that many spline knots (hydrax's and
+        MJPC's plans); see :func:`into_jax.sampling.sampler_controller`.
+      interpolation: the spline through the knots: ``"zero"``, ``"linear"`` or
+        ``"cubic"`` (natural cubic, the default).
     """
     return dict(
         num_samples=num_samples,
@@ -69,4 +76,6 @@ def ps(
         proposal_feedback=proposal_feedback,
         beta=beta,
         ilqg=ilqg,
+        knots=knots,
+        interpolation=interpolation,
     )

@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from into_jax import small_linalg
+from into_jax import small_linalg, splines
 from into_jax import temperature as temperature_lib
 from into_jax.checks import (
     check_choice,
@@ -61,6 +61,7 @@ from into_jax.checks import (
 )
 from into_jax.precision import precise
 from into_jax.rollout import rollout_batch
+from into_jax.splines import KnotBasis
 from into_jax.task import Task
 from into_jax.weights import (
     cost_differences,
@@ -207,6 +208,38 @@ def cost_term(
     return -D / scale, scale
 
 
+def _coordinates(V: jax.Array, U_m: jax.Array, knots: KnotBasis | None):
+    """Where the passive ``p`` and the proposal ``q`` are evaluated: the samples and
+    their sampling mean per step, ``(V [K, T, nu], U_m [T, nu])``, or their knots
+    ``(Phi^+ V [K, n, nu], Phi^+ U_m [n, nu])`` (``p = N(0, Sigma)`` and ``q = N(theta_m,
+    Sigma)`` per knot)."""
+    if knots is None:
+        return V, U_m
+    return splines.project(knots, V), splines.project(knots, U_m)
+
+
+def _ilqg_deviation(V: jax.Array, u_c: jax.Array, H: jax.Array, knots: KnotBasis | None):
+    """``V - u_c`` per step ``[K, T, nu]``; over knots ``Phi (theta - theta_c)`` with
+    ``theta = Phi^+ V`` and ``theta_c`` the ``H``-weighted projection of ``u_c``
+    (:func:`into_jax.splines.weighted_projection`), so that ``sum_t d_t' H_t d_t`` is
+    the quadratic form of ``c`` restricted to the knots' plans (no constant)."""
+    if knots is None:
+        return V - u_c
+    H = jnp.broadcast_to(H, (*u_c.shape, u_c.shape[-1]))
+    theta_c = splines.weighted_projection(knots, u_c, H).theta
+    return splines.interpolate(knots, splines.project(knots, V) - theta_c)
+
+
+def _gaussian_terms(x, mean, noise_precision, k, dev, precision_c) -> jax.Array:
+    """``-1/2 [(1-k) x' Sigma^-1 x + k d' P_c d - (x - mean)' Sigma^-1 (x - mean)]``
+    summed over steps (or knots) and controls: ``[K]``; no iLQG term where ``dev`` is
+    ``None``."""
+    passive = _quadratic(x, noise_precision)
+    proposal = _quadratic(x - mean, noise_precision)
+    ilqg_term = jnp.zeros_like(passive) if dev is None else _quadratic(dev, precision_c)
+    return -0.5 * ((1.0 - k) * passive + k * ilqg_term - proposal)
+
+
 def prior_log_weights(
     V: jax.Array,
     U_m: jax.Array,
@@ -214,6 +247,8 @@ def prior_log_weights(
     k: float | jax.Array = 0.0,
     u_c: jax.Array | None = None,
     precision_c: jax.Array | None = None,
+    *,
+    knots: KnotBasis | None = None,
 ) -> jax.Array:
     """The Gaussian part of :func:`log_weights`: everything but the cost term::
 
@@ -222,23 +257,33 @@ def prior_log_weights(
 
     i.e. ``(1-k) log p(V) + k log c(V) - log q(V)`` up to a constant. Shapes as in
     :func:`log_weights`; returns ``[K]``.
+
+    ``knots`` (samples drawn over spline knots, :mod:`into_jax.splines`): ``p`` and
+    ``q`` are ``N(0, Sigma)`` and ``N(theta_m, Sigma)`` per knot at the samples' knots
+    ``theta = Phi^+ V`` (``theta_m = Phi^+ U_m``), and ``c`` is iLQG's restricted to the
+    knots' plans, ``N(theta_c, G^-1)`` with ``G = Phi' blockdiag(P_c,t) Phi`` and
+    ``theta_c`` the ``P_c``-weighted projection of ``u_c`` (``docs/DESIGN.md``, "Plans
+    over spline knots")::
+
+        g(theta) = -1/2 [ (1-k) sum_j theta_j' Sigma^-1 theta_j
+                          + k sum_t (Phi (theta - theta_c))_t' P_c,t (Phi (theta - theta_c))_t
+                          - sum_j (theta_j - theta_m,j)' Sigma^-1 (theta_j - theta_m,j) ]
     """
-    passive = _quadratic(V, noise_precision)
-    proposal = _quadratic(V - U_m, noise_precision)
-    if u_c is None:
-        ilqg_term = jnp.zeros_like(passive)
-    else:
-        ilqg_term = _quadratic(V - u_c, precision_c)
-    return -0.5 * ((1.0 - k) * passive + k * ilqg_term - proposal)
+    x, mean = _coordinates(V, U_m, knots)
+    dev = None if u_c is None else _ilqg_deviation(V, u_c, precision_c, knots)
+    return _gaussian_terms(x, mean, noise_precision, k, dev, precision_c)
 
 
-def ilqg_distance(V: jax.Array, u_c: jax.Array, hessian_c: jax.Array) -> jax.Array:
+def ilqg_distance(
+    V: jax.Array, u_c: jax.Array, hessian_c: jax.Array, *, knots: KnotBasis | None = None
+) -> jax.Array:
     """``q_i = sum_t (v_t - u_c,t)' Quu_t (v_t - u_c,t)``: ``[K]``.
 
     ``hessian_c``: ``Quu_t`` at ``beta = 1``, ``[T, nu, nu]`` (or one ``[nu, nu]``). The
-    iLQG term of the log-weights is ``-k q_i / (2 beta)``.
+    iLQG term of the log-weights is ``-k q_i / (2 beta)``. Over ``knots``: ``v - u_c``
+    is ``Phi (theta - theta_c)`` (:func:`prior_log_weights`).
     """
-    return _quadratic(V - u_c, hessian_c)
+    return _quadratic(_ilqg_deviation(V, u_c, hessian_c, knots), hessian_c)
 
 
 # The mixture proposal -----------------------------------------------------------------
@@ -284,6 +329,65 @@ def ilqg_proposal(u_c: jax.Array, hessian_c: jax.Array, beta: float | jax.Array)
     )
 
 
+class KnotProposal(NamedTuple):
+    """iLQG's ``C`` restricted to the plans of spline knots: ``N(theta_c, beta G^-1)``.
+
+    ``G = Phi' blockdiag(Quu_t) Phi`` over the flattened knots (at ``beta = 1``,
+    :func:`into_jax.splines.knot_precision`) and ``theta_c`` the ``Quu``-weighted
+    projection of ``u_c`` (:func:`into_jax.splines.weighted_projection`): the density
+    ``C(Phi theta)`` of the per-step ``C``, normalised over ``theta``
+    (``docs/DESIGN.md``, "Plans over spline knots").
+
+    Attributes:
+      mean: ``theta_c`` ``[n, nu]``.
+      chol: the lower Cholesky factor of ``G`` ``[n nu, n nu]`` (row-major knots: knot
+        ``j``, control ``a`` at ``j nu + a``); the identity where ``valid`` is false.
+      beta: the scale of the covariance ``beta G^-1``: ``[]``.
+      valid: every ``Quu_t`` and ``G`` are positive definite, ``u_c`` and ``beta`` finite,
+        ``beta > 0``: ``[]``. Where false, the mixture falls back to ``s = 0``.
+    """
+
+    mean: jax.Array
+    chol: jax.Array
+    beta: jax.Array
+    valid: jax.Array
+
+
+def knot_proposal(
+    knots: KnotBasis, u_c: jax.Array, hessian_c: jax.Array, beta: float | jax.Array
+) -> KnotProposal:
+    """:class:`KnotProposal` of ``u_c [T, nu]``, ``Quu [T, nu, nu]`` (at ``beta = 1``),
+    ``beta`` over the ``knots``.
+
+    Valid only where every ``Quu_t`` is positive definite, as the per-step ``C``
+    (:func:`ilqg_proposal`): ``C`` is iLQG's distribution over the whole plan.
+    """
+    chex.assert_rank(u_c, 2)
+    chex.assert_shape(hessian_c, (*u_c.shape, u_c.shape[-1]))
+    proj = splines.weighted_projection(knots, u_c, hessian_c)
+    b = jnp.asarray(beta, u_c.dtype)
+    per_step = jnp.all(jnp.isfinite(small_linalg.cholesky(hessian_c)))
+    valid = proj.valid & per_step & jnp.all(jnp.isfinite(u_c)) & jnp.isfinite(b) & (b > 0)
+    eye = jnp.eye(proj.chol.shape[-1], dtype=u_c.dtype)
+    return KnotProposal(
+        mean=proj.theta,
+        chol=jnp.where(valid, proj.chol, eye),
+        beta=jnp.where(valid, b, jnp.ones_like(b)),
+        valid=valid,
+    )
+
+
+def _check_proposal_knots(proposal: Any, knots: KnotBasis | None) -> None:
+    """A :class:`KnotProposal` goes with ``knots``, an :class:`ILQGProposal` without."""
+    if isinstance(proposal, KnotProposal) and knots is None:
+        raise ValueError("proposal: a KnotProposal is a density over knots; pass its knots=")
+    if knots is not None and not isinstance(proposal, KnotProposal):
+        raise ValueError(
+            "proposal: with knots the proposal C must be over the knots (knot_proposal), "
+            f"got {type(proposal).__name__}"
+        )
+
+
 def _solve_lower_transposed(L: jax.Array, z: jax.Array) -> jax.Array:
     """``x_t = L_t^-T z_t`` for ``L: [T, n, n]`` (lower) and ``z: [K, T, n]``.
 
@@ -316,15 +420,34 @@ def ilqg_noise(key: jax.Array, chol: jax.Array, beta: jax.Array, num_samples: in
     return jnp.sqrt(jnp.asarray(beta, z.dtype)) * x
 
 
-def sample_ilqg(key: jax.Array, proposal: ILQGProposal, num_samples: int) -> jax.Array:
+def sample_ilqg(
+    key: jax.Array,
+    proposal: ILQGProposal | KnotProposal,
+    num_samples: int,
+    *,
+    knots: KnotBasis | None = None,
+) -> jax.Array:
     """``V = u_c + sqrt(beta) L_t^-T z``, ``z ~ N(0, I)``: ``[num_samples, T, nu]``, unclipped.
 
     Each step is ``N(u_c,t, beta Quu_t^-1)`` (:func:`ilqg_noise`): narrow where iLQG is
     confident. Where the proposal is invalid the draws are meaningless (identity
     factors); :func:`sample_mixture` replaces them by draws from ``q``.
+
+    Over ``knots`` (a :class:`KnotProposal`): ``theta = theta_c + sqrt(beta) L^-T z``
+    with ``z ~ N(0, I) [n nu]`` and ``G = L L'``, and ``V = Phi theta``.
     """
-    chol = proposal.chol.astype(proposal.mean.dtype)
-    return proposal.mean + ilqg_noise(key, chol, proposal.beta, num_samples)
+    _check_proposal_knots(proposal, knots)
+    if knots is None:
+        chol = proposal.chol.astype(proposal.mean.dtype)
+        return proposal.mean + ilqg_noise(key, chol, proposal.beta, num_samples)
+    theta_c = proposal.mean
+    L = proposal.chol.astype(theta_c.dtype)
+    z = jax.random.normal(key, (num_samples, L.shape[0]), theta_c.dtype)
+    x = jax.scipy.linalg.solve_triangular(L, z.T, lower=True, trans="T").T  # L' x = z
+    theta = theta_c + jnp.sqrt(jnp.asarray(proposal.beta, z.dtype)) * x.reshape(
+        num_samples, *theta_c.shape
+    )
+    return splines.interpolate(knots, theta)
 
 
 def split_mixture(num_noisy: int, share: float) -> tuple[int, int, float]:
@@ -353,10 +476,12 @@ def sample_mixture(
     key: jax.Array,
     U_m: jax.Array,
     noise: Noise,
-    proposal: ILQGProposal,
+    proposal: ILQGProposal | KnotProposal,
     num_q: int,
     num_c: int,
     task: Task | None = None,
+    *,
+    knots: KnotBasis | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """``num_q`` samples from ``q = N(U_m, Sigma)``, then ``num_c`` from ``C``: ``[n, T, nu]``.
 
@@ -365,25 +490,37 @@ def sample_mixture(
     false the ``C`` slots are drawn from ``q`` too, and the returned flag (``[]``:
     some sample came from ``C``) is false: weigh them with ``share = 0`` (what
     :func:`mixture_correction` does with the same ``proposal``). ``task``: clip to its
-    control bounds (the densities are then evaluated at the clipped ``V``).
+    control bounds (the densities are then evaluated at the clipped ``V``). ``knots``:
+    both components draw knots (``q`` around ``Phi^+ U_m``, ``C`` a
+    :class:`KnotProposal`), and the samples are their plans ``Phi theta``.
     """
     num_q = check_int("num_q", num_q)
     num_c = check_int("num_c", num_c, minimum=0)
-    z = jax.random.normal(key, (num_q, *U_m.shape), U_m.dtype)
-    V = U_m + z @ noise.chol.astype(U_m.dtype).T
+    _check_proposal_knots(proposal, knots)
+
+    def from_q(k, n):
+        if knots is None:
+            z = jax.random.normal(k, (n, *U_m.shape), U_m.dtype)
+            return U_m + z @ noise.chol.astype(U_m.dtype).T
+        return _knot_draws(k, U_m, noise, n, knots)
+
+    V = from_q(key, num_q)
     used = jnp.zeros((), bool)
     if num_c > 0:
         key_c = jax.random.fold_in(key, 1)
-        from_c = sample_ilqg(key_c, proposal, num_c).astype(U_m.dtype)
-        z_c = jax.random.normal(key_c, (num_c, *U_m.shape), U_m.dtype)
-        from_q = U_m + z_c @ noise.chol.astype(U_m.dtype).T
-        V = jnp.concatenate([V, jnp.where(proposal.valid, from_c, from_q)])
+        from_c = sample_ilqg(key_c, proposal, num_c, knots=knots).astype(U_m.dtype)
+        V = jnp.concatenate([V, jnp.where(proposal.valid, from_c, from_q(key_c, num_c))])
         used = jnp.asarray(proposal.valid, bool)
     return (V if task is None else task.clip_controls(V)), used
 
 
 def log_density_ratio(
-    V: jax.Array, U_m: jax.Array, noise_precision: jax.Array, proposal: ILQGProposal
+    V: jax.Array,
+    U_m: jax.Array,
+    noise_precision: jax.Array,
+    proposal: ILQGProposal | KnotProposal,
+    *,
+    knots: KnotBasis | None = None,
 ) -> jax.Array:
     """``log C(V) - log q(V)``, normalising constants included: ``[K]``::
 
@@ -393,26 +530,43 @@ def log_density_ratio(
                               - T/2 log det(Sigma^-1)
 
     (the ``(2 pi)^(-T nu / 2)`` of both cancel). ``noise_precision``: ``Sigma^-1 [nu, nu]``.
+
+    Over ``knots`` (a :class:`KnotProposal`), at the samples' knots ``theta = Phi^+ V``::
+
+        log C(theta) - log q(theta) = -1/2 (theta - theta_c)' (G / beta) (theta - theta_c)
+                                      + 1/2 log det(G / beta)
+                                      + 1/2 sum_j (theta_j - theta_m,j)' Sigma^-1 (...)
+                                      - n/2 log det(Sigma^-1)
     """
-    T = V.shape[-2]
+    _check_proposal_knots(proposal, knots)
+    P = noise_precision.astype(V.dtype)
+    logdet_p = 2.0 * jnp.sum(jnp.log(jnp.diagonal(small_linalg.cholesky(P))))
     L = proposal.chol.astype(V.dtype)
     beta = proposal.beta.astype(V.dtype)
-    y = jnp.einsum("tji,ktj->kti", L, V - proposal.mean)  # L_t' (v_t - u_c,t)
-    quad_c = jnp.sum(y**2, axis=(1, 2)) / beta
     diag = jnp.diagonal(L, axis1=-2, axis2=-1)
     logdet_c = 2.0 * jnp.sum(jnp.log(diag)) - diag.size * jnp.log(beta)
-    P = noise_precision.astype(V.dtype)
-    quad_q = _quadratic(V - U_m, P)
-    logdet_p = 2.0 * jnp.sum(jnp.log(jnp.diagonal(small_linalg.cholesky(P))))
-    return -0.5 * quad_c + 0.5 * logdet_c + 0.5 * quad_q - 0.5 * T * logdet_p
+    if knots is None:
+        T = V.shape[-2]
+        y = jnp.einsum("tji,ktj->kti", L, V - proposal.mean)  # L_t' (v_t - u_c,t)
+        quad_c = jnp.sum(y**2, axis=(1, 2)) / beta
+        quad_q = _quadratic(V - U_m, P)
+        return -0.5 * quad_c + 0.5 * logdet_c + 0.5 * quad_q - 0.5 * T * logdet_p
+    theta, theta_m = _coordinates(V, U_m, knots)
+    n = theta.shape[-2]
+    d = (theta - proposal.mean).reshape(theta.shape[0], -1)
+    quad_c = jnp.sum((d @ L) ** 2, axis=-1) / beta  # |L' d|^2
+    quad_q = _quadratic(theta - theta_m, P)
+    return -0.5 * quad_c + 0.5 * logdet_c + 0.5 * quad_q - 0.5 * n * logdet_p
 
 
 def mixture_correction(
     V: jax.Array,
     U_m: jax.Array,
     noise_precision: jax.Array,
-    proposal: ILQGProposal,
+    proposal: ILQGProposal | KnotProposal,
     share: float | jax.Array,
+    *,
+    knots: KnotBasis | None = None,
 ) -> jax.Array:
     """``log q(V) - log q_mix(V)`` with ``q_mix = (1-s) q + s C``: ``[K]``.
 
@@ -427,13 +581,14 @@ def mixture_correction(
     mixtures, 1995).
     Since ``q_mix >= (1-s) q``, the weights are at most ``1/(1-s)`` times those
     without ``C``: samples from ``q`` keep the estimate safe where ``C`` is wrong.
-    Exactly 0 where ``s = 0`` or ``proposal.valid`` is false.
+    Exactly 0 where ``s = 0`` or ``proposal.valid`` is false. ``knots``: densities over
+    the knots (:func:`log_density_ratio`).
     """
     share = check_share(share)
     s = jnp.where(proposal.valid, jnp.asarray(share, V.dtype), 0.0)
     on = s > 0
     s_safe = jnp.where(on, s, 0.5)
-    r = log_density_ratio(V, U_m, noise_precision, proposal)
+    r = log_density_ratio(V, U_m, noise_precision, proposal, knots=knots)
     corr = -jnp.logaddexp(jnp.log1p(-s_safe), jnp.log(s_safe) + r)
     return jnp.where(on, corr, jnp.zeros_like(corr))
 
@@ -449,8 +604,9 @@ def log_weights(
     precision_c: jax.Array | None = None,
     *,
     temperature: str = "raw",
-    proposal: ILQGProposal | None = None,
+    proposal: ILQGProposal | KnotProposal | None = None,
     share: float | jax.Array = 0.0,
+    knots: KnotBasis | None = None,
 ) -> jax.Array:
     """Unnormalised log importance weights of ``DESIGN.md``: cost term ``+ g(V)``.
 
@@ -468,24 +624,48 @@ def log_weights(
         (:func:`cost_term`).
       proposal, share: the mixture proposal ``q_mix = (1-s) q + s C``
         (:func:`mixture_correction`); ``share = 0`` (default): ``q`` alone.
+      knots: the samples were drawn over these spline knots
+        (:class:`~into_jax.splines.KnotBasis`; ``V`` their plans, ``U_m`` the sampling
+        mean's): the densities are over the knots (:func:`prior_log_weights`; a
+        ``proposal`` is then a :class:`KnotProposal`). ``None``: per step.
 
     Returns:
       ``log w: [K]`` (up to a constant common to all samples); ``g(V)`` is
       :func:`prior_log_weights` (plus :func:`mixture_correction` with a proposal).
     """
     term, _ = cost_term(cost_differences(S), lambda_, temperature)
-    g = prior_log_weights(V, U_m, noise_precision, k, u_c, precision_c)
+    g = prior_log_weights(V, U_m, noise_precision, k, u_c, precision_c, knots=knots)
     if proposal is not None:
-        g = g + mixture_correction(V, U_m, noise_precision, proposal, share)
+        g = g + mixture_correction(V, U_m, noise_precision, proposal, share, knots=knots)
     elif not is_traced(share) and check_share(share) > 0:
         raise ValueError("share: a share > 0 needs the proposal C (ilqg_proposal)")
     return term + g
 
 
+def _knot_draws(key, U_m: jax.Array, noise: Noise, num_samples: int, knots: KnotBasis):
+    """``Phi (theta_m + z L')``, ``z ~ N(0, I) [K, n, nu]``, ``theta_m = Phi^+ U_m``: unclipped."""
+    theta_m = splines.project(knots, U_m)
+    z = jax.random.normal(key, (num_samples, *theta_m.shape), U_m.dtype)
+    return splines.interpolate(knots, theta_m + z @ noise.chol.astype(U_m.dtype).T)
+
+
 def sample_controls(
-    key: jax.Array, U_m: jax.Array, noise: Noise, num_samples: int, task: Task
+    key: jax.Array,
+    U_m: jax.Array,
+    noise: Noise,
+    num_samples: int,
+    task: Task,
+    *,
+    knots: KnotBasis | None = None,
 ) -> jax.Array:
-    """``V = clip(U_m + L z)``, ``z ~ N(0, I)``: ``[K, T, nu]``."""
+    """``V = clip(U_m + L z)``, ``z ~ N(0, I)``: ``[K, T, nu]``.
+
+    ``knots``: the noise is drawn per knot and interpolated, ``V = clip(Phi (theta_m +
+    z L'))`` with ``theta_m = Phi^+ U_m`` and ``z [K, n, nu]`` (the first ``n`` draws of
+    ``K`` are a draw of ``n``, as per step).
+    """
+    if knots is not None:
+        return task.clip_controls(_knot_draws(key, U_m, noise, num_samples, knots))
     z = jax.random.normal(key, (num_samples, *U_m.shape), U_m.dtype)
     return task.clip_controls(U_m + z @ noise.chol.astype(U_m.dtype).T)
 
@@ -783,9 +963,10 @@ def weigh(
     kl_ratio: float | jax.Array = 1.0,
     beta_ess_target: float | jax.Array | None = None,
     beta_bracket: tuple[float, float] = (1e-6, 1e6),
-    proposal: ILQGProposal | None = None,
+    proposal: ILQGProposal | KnotProposal | None = None,
     share: float | jax.Array = 0.0,
     kinds: jax.Array | None = None,
+    knots: KnotBasis | None = None,
 ) -> SampleStep:
     """Weights rolled-out samples by :func:`log_weights` and averages them.
 
@@ -808,8 +989,9 @@ def weigh(
 
     Both are clamped to ``beta_bracket`` and need a fixed ``lambda_``
     (``ess_target=None``): the ESS-targeted ``lambda`` and beta would chase one target.
-    ``temperature``, ``proposal`` and ``share`` are as in :func:`log_weights`; ``kinds``
-    (:func:`sample_kinds`) labels the slots for :attr:`SampleStep.decision`. The
+    ``temperature``, ``proposal``, ``share`` and ``knots`` are as in
+    :func:`log_weights`; ``kinds`` (:func:`sample_kinds`) labels the slots for
+    :attr:`SampleStep.decision`. The
     string options are static; ``lambda_``, ``k``, ``beta``, ``kl_ratio`` and
     ``share`` may be traced.
 
@@ -872,21 +1054,27 @@ def weigh(
     if proposal is None:
         correction, mixture_used = None, jnp.zeros((), bool)
     else:
-        correction = mixture_correction(V, U_m, precision, proposal, share)
+        correction = mixture_correction(V, U_m, precision, proposal, share, knots=knots)
         mixture_used = jnp.asarray(proposal.valid, bool) & (jnp.asarray(share) > 0)
     dtype = D.dtype
     beta_used = jnp.zeros((), dtype) if beta is None else jnp.asarray(beta, dtype)
     beta_reached = jnp.ones((), bool)
+    # Where p and q are evaluated (per step, or at the knots), and the deviation from
+    # c's mean, computed once for every term below.
+    x, mean = _coordinates(V, U_m, knots)
+    dev = None
+    if u_c is not None:
+        dev = _ilqg_deviation(V, u_c, precision_c if hessian_c is None else hessian_c, knots)
 
     if beta_rule == "fixed":
         P_c = precision_c if hessian_c is None else hessian_c / beta_used
-        prior = prior_log_weights(V, U_m, precision, k, u_c, P_c)
+        prior = _gaussian_terms(x, mean, precision, k, dev, P_c)
         if correction is not None:
             prior = prior + correction
         if u_c is None:
             h = jnp.zeros_like(prior)
         else:
-            h = -0.5 * k * _quadratic(V - u_c, P_c)
+            h = -0.5 * k * _quadratic(dev, P_c)
         if ess_target is None:
             term, scale = cost_term(D, lambda_, temperature)
             lam = jnp.asarray(lambda_, dtype)
@@ -902,8 +1090,8 @@ def weigh(
     else:
         term, scale = cost_term(D, lambda_, temperature)
         lam = jnp.asarray(lambda_, dtype)
-        q = ilqg_distance(V, u_c, hessian_c)
-        rest = prior_log_weights(V, U_m, precision, k)  # the passive and proposal terms
+        q = _quadratic(dev, hessian_c)  # ilqg_distance
+        rest = _gaussian_terms(x, mean, precision, k, None, None)  # passive and proposal
         if correction is not None:
             rest = rest + correction
         finite = jnp.isfinite(term) & jnp.isfinite(rest) & jnp.isfinite(q)

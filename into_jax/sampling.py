@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from into_jax import ilqg as ilqg_lib
-from into_jax import lqr, sampler, small_linalg
+from into_jax import lqr, sampler, small_linalg, splines
 from into_jax.checks import (
     check_beta_max_factor,
     check_choice,
@@ -47,6 +47,7 @@ from into_jax.controller import Controller, PlanState, make_init, shift_plan
 from into_jax.mixing import agreement_mixing
 from into_jax.precision import precise
 from into_jax.rollout import batched_start, rollout_batch, rollout_feedback
+from into_jax.splines import KnotBasis
 from into_jax.task import Task
 
 
@@ -133,6 +134,9 @@ class StepSamples(NamedTuple):
       proposal, share: the mixture proposal the samples were drawn from,
         ``(1-share) q + share C`` (:func:`~into_jax.sampler.mixture_correction`);
         ``None`` and 0 where every noisy sample came from ``q``.
+      knots: the :class:`~into_jax.splines.KnotBasis` the samples were drawn over
+        (``knots=n``: ``U_m`` and the noisy samples are plans of its knots, the
+        densities are over the knots); ``None``: per step.
     """
 
     x: jax.Array
@@ -157,8 +161,9 @@ class StepSamples(NamedTuple):
     beta: jax.Array
     info: SamplerInfo
     prediction: Any = None
-    proposal: sampler.ILQGProposal | None = None
+    proposal: sampler.ILQGProposal | sampler.KnotProposal | None = None
     share: Any = 0.0
+    knots: KnotBasis | None = None
 
 
 def ilqg_precision(result: ilqg_lib.ILQGResult, beta: float, covariance: Any):
@@ -297,6 +302,7 @@ class _Config(NamedTuple):
     predicting: bool
     adaptive_mixing: bool
     mixing: dict
+    basis: KnotBasis | None
 
 
 def _weight_rules(kw: dict, ess_target) -> tuple[Any, Any, Any, Any]:
@@ -414,6 +420,15 @@ def _configure(task: Task, kw: dict) -> _Config:
     for name in ("merge_rollouts", "reuse_nominal", "proposal_feedback"):
         if not isinstance(kw[name], bool):
             raise TypeError(f"{name}: expected a bool, got {kw[name]!r}")
+    knots = splines.check_knots(kw["knots"], task.horizon)
+    basis = splines.make_basis(task.horizon, knots, kw["interpolation"])
+    if knots is not None and share_maybe and kw["proposal_feedback"]:
+        raise ValueError(
+            "proposal_feedback: samples from C under iLQG's feedback policy "
+            f"(proposal_feedback=True) are not plans of the knots; with knots={knots} "
+            "pass proposal_feedback=False (C restricted to the knots, drawn open loop) "
+            "or proposal_share=0"
+        )
     return _Config(
         num_samples=num_samples,
         num_active=num_active,
@@ -446,10 +461,13 @@ def _configure(task: Task, kw: dict) -> _Config:
         # search in one batched rollout (one sequential pass over the horizon, not two).
         # Samples from C under iLQG's feedback policy need only its backward pass, so
         # they join too; open-loop samples around u_iLQG wait for the line search.
+        # Over knots the candidates are projections (u_iLQG's waits for the line
+        # search), so every sample is rolled out after iLQG.
         merged=kw["merge_rollouts"]
         and ilqg_maybe
         and not around_maybe
-        and (not share_maybe or kw["proposal_feedback"]),
+        and (not share_maybe or kw["proposal_feedback"])
+        and basis is None,
         # Static candidates with a static iLQG take their trajectories from iLQG itself
         # (no rollout); otherwise every slot is rolled out and the candidates' rows are
         # replaced where they are used.
@@ -458,6 +476,7 @@ def _configure(task: Task, kw: dict) -> _Config:
         predicting=kw["reuse_nominal"] and ilqg_maybe,
         adaptive_mixing=mixing == "agreement" and k_on,
         mixing=mix,
+        basis=basis,
     )
 
 
@@ -502,14 +521,33 @@ def _insert_candidates(task, cfg: _Config, V, U_prev, U_ilqg):
     V = V.at[0].set(_select(cfg.candidates_on, task.clip_controls(U_prev), V[0]))
     if cfg.ilqg_maybe and U_ilqg is not None:
         use = _and(cfg.candidates_on, cfg.ilqg_on)
+        if cfg.basis is not None:  # u_iLQG's projection onto the knots may leave the bounds
+            U_ilqg = task.clip_controls(U_ilqg)
         V = V.at[1].set(_select(use, U_ilqg, V[1]))
     return V
+
+
+def _knot_plans(cfg: _Config, stage: _ILQGStage, U_prev, U_ilqg):
+    """The previous plan and ``u_iLQG`` as plans of the knots (``knots=n``):
+    ``Phi Phi^+ U_prev``, and ``Phi theta_c`` with ``theta_c`` the ``Quu``-weighted
+    projection of ``u_iLQG`` (the mean of iLQG's ``c`` restricted to the knots) where
+    ``c`` is valid, else ``Phi Phi^+ u_iLQG``. ``U_ilqg`` may be ``None`` (no iLQG)."""
+    basis = cfg.basis
+    prev = splines.interpolate(basis, splines.project(basis, U_prev))
+    if U_ilqg is None:
+        return prev, None
+    H = jnp.where(jnp.isfinite(stage.hessian_c), stage.hessian_c, 0.0)
+    theta = splines.weighted_projection(basis, U_ilqg, H).theta
+    theta = jnp.where(stage.valid_c, theta, splines.project(basis, U_ilqg))
+    return prev, splines.interpolate(basis, theta)
 
 
 def _candidate_trajectories(cfg: _Config, trajs, result):
     """The candidates' rows of the rolled-out ``trajs`` replaced by iLQG's own
     trajectories (the nominal, ``u_iLQG``) where iLQG ran and the samples joined its
     line search, as a variant's own program takes them."""
+    if cfg.basis is not None:  # the candidates are projections, rolled out themselves
+        return trajs
     use = _and(_and(cfg.candidates_on, cfg.ilqg_on), _not(cfg.around_on))
     if is_traced(cfg.share) and not cfg.feedback_c:  # open-loop C samples roll their own
         use = _and(use, jnp.asarray(cfg.share) <= 0)
@@ -631,6 +669,8 @@ def _draw_plan(cfg: _Config, stage: _ILQGStage, beta, X: jax.Array | None = None
             beta=jnp.where(valid, b, jnp.ones_like(b)),
             valid=valid,
         )
+    elif cfg.basis is not None:  # C restricted to the knots' plans
+        proposal = sampler.knot_proposal(cfg.basis, result.U, stage.hessian_c, beta)
     else:
         proposal = sampler.ilqg_proposal(result.U, stage.hessian_c, beta)
     kinds, share = _slot_kinds(cfg, proposal.valid)
@@ -654,11 +694,13 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
         if feedback:  # the C slots' controls are what the feedback policy applied
             V = jnp.where((draw.kinds == sampler.KIND_C)[:, None, None], trajs.U, V)
         return V, U_prev, trajs, draw
+    if cfg.basis is not None:  # the candidates and the sampling mean are plans of the knots
+        U_prev, U_ilqg = _knot_plans(cfg, stage, U_prev, U_ilqg)
     if result is None:
         U_m = U_prev
     else:
         U_m = _select(_and(cfg.around_on, cfg.ilqg_on), U_ilqg, U_prev)
-    V = sampler.sample_controls(key, U_m, cfg.noise, cfg.num_samples, task)
+    V = sampler.sample_controls(key, U_m, cfg.noise, cfg.num_samples, task, knots=cfg.basis)
     if feedback:
         V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
         policy = result.policy
@@ -685,7 +727,7 @@ def _samples_stage(task, cfg: _Config, x, key, U_prev, stage: _ILQGStage, V_merg
             K = cfg.num_samples
             from_c = draw.kinds == sampler.KIND_C
             first = jnp.argmax(from_c)
-            V_c = sampler.sample_ilqg(jax.random.fold_in(key, 1), draw.proposal, K)
+            V_c = sampler.sample_ilqg(jax.random.fold_in(key, 1), draw.proposal, K, knots=cfg.basis)
             V_c = task.clip_controls(V_c.astype(V.dtype))[jnp.clip(jnp.arange(K) - first, 0, K - 1)]
             V = jnp.where(from_c[:, None, None], V_c, V)
         V = _insert_candidates(task, cfg, V, U_prev, U_ilqg)
@@ -770,6 +812,7 @@ def _weights_stage(task, cfg: _Config, stage: _ILQGStage, V, U_m, trajs, draw: _
             proposal=draw.proposal,
             share=draw.share,
             kinds=draw.kinds,
+            knots=cfg.basis,
         )
 
     # A traced temperature or beta rule weighs every combination and picks one (the
@@ -857,6 +900,8 @@ def sampler_controller(
     beta_max_factor: float = 1e3,
     merge_rollouts: bool = True,
     reuse_nominal: bool = True,
+    knots: int | None = None,
+    interpolation: str = "cubic",
 ) -> Controller:
     """The general sampling controller that MPPI, InTO, naive and PS are made of.
 
@@ -905,6 +950,19 @@ def sampler_controller(
       sample's own states. ``False``: open-loop draws around ``u_iLQG``, rolled out
       after the line search (one more pass over the horizon).
     * ``polish=True``: iLQG from the sampler's plan, kept where it lowers ``S``.
+    * ``knots=n`` (an integer in ``[2, T]``; ``None``, the default: a control at every
+      step): the noise is drawn over ``n`` spline knots and interpolated
+      (``interpolation``: ``"zero"``, ``"linear"`` or ``"cubic"``, the default; as
+      hydrax and MJPC), ``V = clip(Phi (theta_m + z L'))`` with ``z ~ N(0, I)`` per knot
+      and ``theta_m = Phi^+ U_m`` the least-squares knots of the sampling mean
+      (:mod:`into_jax.splines`); the state stays a per-step plan. The weights' densities
+      are over the knots: ``p``, ``q`` per knot, iLQG's ``c`` restricted to the knots'
+      plans (:func:`sampler.prior_log_weights`); the candidates are the projections of
+      the previous plan and of ``u_iLQG`` (``Quu``-weighted: ``c``'s mean over the
+      knots), and the samples from ``C`` are drawn from ``C`` restricted to the knots,
+      open loop (``proposal_feedback=True`` with ``proposal_share > 0`` is refused).
+      Every sample is rolled out after iLQG (``merge_rollouts`` then has no effect).
+      ``knots = T`` is the per-step sampler (``Phi = I``) to rounding.
 
     Traced settings: ``lambda_``, ``beta``, ``k``, a scalar ``noise_sigma`` and
     ``num_active``, ``kl_ratio``, ``proposal_share`` may be traced arrays, and
@@ -914,7 +972,8 @@ def sampler_controller(
     Build the controller inside the jitted function: one compiled program then serves
     every value, and a batch of variants (of several methods) is a ``vmap`` over them.
     A traced switch computes everything it may need (a traced ``use_ilqg`` runs iLQG
-    and ignores it where off). Range checks only run on concrete values.
+    and ignores it where off). Range checks only run on concrete values. ``knots``
+    and ``interpolation`` are static: they set the shapes of the program.
 
     ``ilqg``: iLQG's settings (:class:`~into_jax.ilqg.ILQGParams`, checked by
     :func:`~into_jax.ilqg.make_params`; ``None``: its defaults).
@@ -1005,6 +1064,7 @@ def sampler_controller(
             prediction=prediction,
             proposal=draw.proposal,
             share=jnp.asarray(draw.share, dtype),
+            knots=cfg.basis,
         )
 
     def step(state: PlanState, x: jax.Array, key: jax.Array):
@@ -1051,6 +1111,11 @@ _BOOL_CHOICES = {
 _BOOL_SWITCHES = ("use_ilqg", "candidates", "greedy", "plan_from_ilqg", "polish")
 _NUMBERS = ("lambda_", "beta", "k", "noise_sigma", "ess_target", "kl_ratio", "proposal_share")
 TRACEABLE = (*_NUMBERS, "num_active", *_BOOL_SWITCHES, *_BOOL_CHOICES)
+# Static settings whose refusal says why: they fix the program's shapes or constants.
+_STATIC_WHY = {
+    "knots": "which sets the shapes of the program (the samples' knots) and cannot be traced",
+    "interpolation": "which sets the program's interpolation matrix and cannot be traced",
+}
 
 
 def traced_form(key: str, value: Any) -> bool | float | int | None:
@@ -1136,8 +1201,9 @@ def batch_forms(forms: list[dict]) -> tuple[dict, dict[str, np.ndarray]]:
     for key in varying:
         values = [traced_form(key, f[key]) for f in forms]
         if any(v is None for v in values):
+            why = _STATIC_WHY.get(key, "which cannot be traced")
             raise ValueError(
-                f"{key}: the variants differ in {key!r}, which cannot be traced "
+                f"{key}: the variants differ in {key!r}, {why} "
                 f"(traceable: {', '.join(TRACEABLE)}); run them as separate programs"
             )
         columns[key] = np.asarray(values)
