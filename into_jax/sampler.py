@@ -33,6 +33,11 @@ Beyond the paper's fixed settings (each an option; the defaults are the paper's)
   weighted against ``q_mix = (1-s) q + s C`` (:func:`mixture_correction`).
 * :func:`decide`: which kind of sample carried the largest weight, and whether the KL
   and proposal terms moved it off the cheapest sample.
+* Plans over spline knots (``knots=``, a :class:`~into_jax.splines.KnotBasis`): the
+  noise is drawn per knot and interpolated, ``V = clip(Phi theta)``, and the densities
+  are over the knots: ``p``, ``q`` per knot, ``c`` and ``C`` iLQG's restricted to the
+  knots' plans, ``N(theta_c, beta G^-1)`` with ``G = Phi' blockdiag(Quu_t) Phi``
+  (:func:`prior_log_weights`, :class:`KnotProposal`; ``DESIGN.md``).
 
 Samples are clipped to the control bounds before the rollout, so ``V`` is what the
 plant receives, and every density above is evaluated at the clipped ``V``; for

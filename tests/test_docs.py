@@ -23,6 +23,7 @@ DOCTESTED = [
     "into_jax.methods",
     "into_jax.sampler",
     "into_jax.small_linalg",
+    "into_jax.splines",
     "into_jax.weights",
     "into_jax.tasks",
     "into_jax.sampling",
