@@ -92,8 +92,9 @@ effect only when the compile returns (often tens of seconds on a CPU): Python ha
 the signal between bytecodes, and the compile is one call into XLA.
 
 Errors and exit status. 2: a bad argument, one line from argparse, found before
-anything is created: names, values (checked, never converted: ``lambda_="0.1"`` is a
-string, refused), a key given twice, ``--episode-steps`` with ``--set
+anything is created: names (unknown, or one task or method label given twice),
+values (checked, never converted: ``lambda_="0.1"`` is a string, refused), a key given
+twice, a ``table --reference`` label the folders do not hold, ``--episode-steps`` with ``--set
 task.episode_steps``, seeds beyond uint32, ``--out`` (empty, a file, not writable, a
 full disk, a ``parts`` that is a file), ``video --fps``/``--camera``, and a pair whose
 memory estimate (:func:`into_jax_benchmarks.spec.memory_estimate`) exceeds the device's. 1: a
@@ -101,7 +102,9 @@ failure after that (a pair that raises, a write that fails): one line on stderr 
 what failed, which parts are kept and the ``--resume`` command; episodes whose part
 could not be written are saved in the system's temporary folder first (the line names
 the file). Any other exception also gives one line (status 1); ``INTO_BENCH_DEBUG=1``
-shows its traceback instead. 130: interrupted. Files are written atomically
+shows its traceback instead. 130: interrupted. A compilation-cache folder that cannot be
+used (``INTO_JAX_CACHE_DIR`` naming a file) is no error: the run goes on without the
+cache and says so on stderr. Files are written atomically
 (:func:`into_jax_benchmarks.store.atomic_write`) but never over a folder, device or FIFO:
 ``table --out /dev/null`` writes to the device in place.
 
@@ -483,10 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--reference",
-        default="into",
         metavar="LABEL",
         help="the row compared with every other row of its task, with 95 %% bootstrap "
-        "intervals (default: into)",
+        "intervals (default: into); a label the folders do not hold exits 2",
     )
 
     p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)", **_exit_help)
@@ -635,11 +637,18 @@ def _prepare_run(
         ) from err
 
 
-def _enable_cache() -> str:
-    """:func:`into_jax.enable_compilation_cache`, and a line on stderr naming its folder."""
+def _enable_cache() -> str | None:
+    """:func:`into_jax.enable_compilation_cache`, and a line on stderr naming its folder.
+
+    A folder that cannot be used (``INTO_JAX_CACHE_DIR`` naming a file, say) turns the
+    cache off rather than the run: the line on stderr says so and why (``None``)."""
     from into_jax import enable_compilation_cache
 
-    path = enable_compilation_cache()
+    try:
+        path = enable_compilation_cache()
+    except ValueError as err:
+        print(f"JAX compilation cache: off, running without it: {err}", file=sys.stderr)
+        return None
     print(f"JAX compilation cache: {path} (set INTO_JAX_CACHE_DIR to move it)", file=sys.stderr)
     return path
 
@@ -652,9 +661,10 @@ def standard_pairs(parser: argparse.ArgumentParser, tasks: str, methods_text: st
         if methods_text.strip() == "all":
             specs = methods.names()
         else:
-            specs = list(dict.fromkeys(split_methods(methods_text)))
+            specs = split_methods(methods_text)
             if not specs:
                 parser.error("--methods: no methods given")
+            spec.refuse_repeats(parser, "--methods", [s.replace(" ", "") for s in specs])
         pairs = method_pairs(parser, task_names, specs, task_over, method_over)
         unused = sorted(set(method_over) - {p.method for p in pairs})
         if unused:
@@ -787,8 +797,14 @@ def cmd_table(parser, args, argv) -> int:
         records = [r for r in records if r["seed"] in args.seeds]
         if not records:
             parser.error(f"--seeds: no episode of {', '.join(args.dir)} has one of these seeds")
+    labels = list(dict.fromkeys(str(r.get("label", r["method"])) for r in records))
+    if args.reference is not None and args.reference not in labels:
+        parser.error(
+            f"--reference: no row is labelled {args.reference!r}; the folders hold "
+            f"{', '.join(labels) or 'no rows'}"
+        )
     manifest = manifests[0] if len(manifests) == 1 else manifests
-    text = report.full_report(records, manifest, reference=args.reference)
+    text = report.full_report(records, manifest, reference=args.reference or "into")
     print(text)
     if target is not None:
         try:

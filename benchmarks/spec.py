@@ -134,7 +134,8 @@ def parse_list(
     what: str,
     flag: str | None = None,
 ):
-    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; unknown -> exit 2.
+    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; an unknown or
+    repeated name -> exit 2.
 
     ``flag`` is the option named in messages (default ``--<what>``).
     """
@@ -149,7 +150,17 @@ def parse_list(
         parser.error(
             f"{flag}: unknown {what[:-1]} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
         )
-    return list(dict.fromkeys(names))
+    refuse_repeats(parser, flag, names)
+    return names
+
+
+def refuse_repeats(parser: argparse.ArgumentParser, flag: str, names: Sequence[str]) -> None:
+    """Exit 2 naming the first name of ``names`` given more than once (each runs once)."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            parser.error(f"{flag}: {name!r} is given twice; give each once")
+        seen.add(name)
 
 
 def parse_sets(

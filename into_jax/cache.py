@@ -23,13 +23,28 @@ def enable_compilation_cache(
       min_compile_time_secs: only programs that took at least this long to compile
         are written (JAX's ``jax_persistent_cache_min_compile_time_secs``); ``None``
         leaves JAX's setting alone.
+
+    Raises:
+      ValueError: the folder is not one and cannot be made one (e.g. the path names a
+        regular file, or lies under one); the message names where the path came from
+        (``path`` or ``INTO_JAX_CACHE_DIR``), and JAX's settings are left alone.
     """
     import jax
 
+    source = "path"
     if path is None:
-        path = os.environ.get("INTO_JAX_CACHE_DIR") or DEFAULT_CACHE_DIR
+        from_env = os.environ.get("INTO_JAX_CACHE_DIR")
+        source = "INTO_JAX_CACHE_DIR" if from_env else "the default cache folder"
+        path = from_env or DEFAULT_CACHE_DIR
     path = os.path.abspath(os.path.expanduser(os.fspath(path)))
-    os.makedirs(path, exist_ok=True)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as err:  # FileExistsError for a file, NotADirectoryError under one
+        kind = "is a file, not a folder" if os.path.isfile(path) else "cannot be created"
+        raise ValueError(
+            f"{source}: {path} {kind} ({err.strerror or err}); give a folder for JAX's "
+            "compilation cache"
+        ) from err
     if jax.config.jax_compilation_cache_dir != path:
         jax.config.update("jax_compilation_cache_dir", path)
     if min_compile_time_secs is not None:
