@@ -89,11 +89,19 @@ def _packages(folder: str, name: str, skip: tuple[str, ...] = ()) -> set[str]:
 
 def test_pyproject_installs_every_package_under_into_jax_only():
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    setuptools_lib = pytest.importorskip("setuptools")
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())
     setuptools = config["tool"]["setuptools"]
     expected = {"into_jax"} | _packages("tasks", "into_jax.tasks")
     expected |= _packages("benchmarks", "into_jax_benchmarks", skip=("probes",))
-    assert set(setuptools["packages"]) == expected
+    assert "into_jax.tasks.cartpole" in expected and len(expected) >= 7
+    # The packages are found (through the checkout's links), as the wheel build finds them.
+    find = setuptools["packages"]["find"]
+    assert find["where"] == ["."] and find["namespaces"] is False
+    found = setuptools_lib.find_packages(
+        where=str(ROOT), include=find["include"], exclude=find["exclude"]
+    )
+    assert set(found) == expected
     assert setuptools["package-dir"] == {
         "into_jax.tasks": "tasks",
         "into_jax_benchmarks": "benchmarks",
@@ -101,7 +109,8 @@ def test_pyproject_installs_every_package_under_into_jax_only():
     assert config["project"]["scripts"] == {"into-bench": "into_jax_benchmarks.cli:main"}
     xml = {p.relative_to(ROOT / "tasks").as_posix() for p in (ROOT / "tasks").rglob("*.xml")}
     assert xml and all(fnmatch.fnmatch(x, "*/*.xml") for x in xml)
-    assert setuptools["package-data"] == {"into_jax.tasks": ["*/*.xml"]}
+    assert setuptools["package-data"] == {"into_jax": ["py.typed"], "into_jax.tasks": ["*/*.xml"]}
+    assert (ROOT / "into_jax" / "py.typed").is_file()
 
 
 _OLD_IMPORT = re.compile(
