@@ -39,7 +39,7 @@ def main(checkout: Path) -> None:
         for xml in (checkout / "tasks" / name).glob("*.xml"):
             assert (installed / xml.name).is_file(), f"the wheel lacks tasks/{name}/{xml.name}"
     assert not (package.parent / "into_jax_benchmarks" / "probes").exists(), "probes installed"
-    names = tasks.names()
+    names = tasks.names(group="all")  # every group: the paper's four and the untuned
     for name in names:
         task = tasks.get(name)
         print(f"built {name}: nx {task.nx}, nu {task.nu}, horizon {task.horizon}")

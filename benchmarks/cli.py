@@ -4,7 +4,8 @@ Subcommands::
 
     into-bench quick  [--out DIR] [--tasks T1,T2] [--seeds N]
     into-bench run    --tasks T1,T2|all --methods into,mppi,naive,ilqg|all --seeds N
-                      (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
+                      (tasks: any registered one, ``all`` the paper's four; methods:
+                      ``all`` the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]   (seeds split over N devices; default all)
                       [--batch-variants] [--watchdog-minutes M]
@@ -451,7 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR", **_WITH_VALUES)
-    p.add_argument("--tasks", required=True, help="T1,T2 or all")
+    p.add_argument(
+        "--tasks", required=True, help="T1,T2 (any registered task) or all (the paper's four)"
+    )
     p.add_argument(
         "--methods",
         default="all",
@@ -657,7 +660,10 @@ def standard_pairs(parser: argparse.ArgumentParser, tasks: str, methods_text: st
     """The pairs of ``run`` (and ``quick``): ``--tasks`` x ``--methods``."""
 
     def make(task_registry, methods, task_over, method_over):
-        task_names = parse_list(parser, tasks, task_registry.names(), "tasks")
+        # Any registered task; "all" is the paper's four (names()'s default group).
+        task_names = parse_list(
+            parser, tasks, task_registry.names("all"), "tasks", all_names=task_registry.names()
+        )
         if methods_text.strip() == "all":
             specs = methods.names()
         else:
@@ -679,7 +685,7 @@ def ablation_pairs(parser: argparse.ArgumentParser, task: str) -> PairsFn:
     (:func:`into_jax_benchmarks.spec.ablation_specs`)."""
 
     def make(task_registry, methods, task_over, method_over):
-        task_names = parse_list(parser, task, task_registry.names(), "tasks", "--task")
+        task_names = parse_list(parser, task, task_registry.names("all"), "tasks", "--task")
         unused = sorted(set(method_over) - {"into"})
         if unused:
             parser.error(f"--set {unused[0]}.*: ablate runs InTO only (use into.key=...)")
@@ -864,9 +870,9 @@ def cmd_video(parser, args, argv) -> int:
     from into_jax import tasks as task_registry
     from into_jax_benchmarks import video
 
-    if args.task not in task_registry.names():
+    if args.task not in task_registry.names("all"):
         parser.error(
-            f"--task: unknown task {args.task!r}; known: {', '.join(task_registry.names())}"
+            f"--task: unknown task {args.task!r}; known: {', '.join(task_registry.names('all'))}"
         )
     if args.method not in methods.names():
         parser.error(

@@ -133,15 +133,17 @@ def parse_list(
     known: Sequence[str],
     what: str,
     flag: str | None = None,
+    all_names: Sequence[str] | None = None,
 ):
     """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; an unknown or
     repeated name -> exit 2.
 
-    ``flag`` is the option named in messages (default ``--<what>``).
+    ``flag`` is the option named in messages (default ``--<what>``); ``all_names`` what
+    ``all`` stands for (default: every name ``known``).
     """
     flag = flag or f"--{what}"
     if value.strip() == "all":
-        return list(known)
+        return list(known if all_names is None else all_names)
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
         parser.error(f"{flag}: no {what} given")

@@ -1,9 +1,12 @@
 """Cost sets of the bundled tasks: ``costs="paper"`` / ``"authors"`` and Q, Q_T, R overrides.
 
-Each task module defines its presets ``{"paper": {...}, "authors": {...}}`` with the
-diagonals of ``Q`` (running), ``Q_T`` (terminal) and ``R`` (control), and
+The paper's four tasks: each task module defines its presets ``{"paper": {...},
+"authors": {...}}`` with the diagonals of ``Q`` (running), ``Q_T`` (terminal) and ``R``
+(control), and
 :func:`resolve` turns a task's ``costs``/``Q``/``Q_T``/``R`` config entries into
-validated ``float32`` matrices. Explicit ``Q``/``Q_T``/``R`` win over the preset.
+validated ``float32`` matrices. Explicit ``Q``/``Q_T``/``R`` win over the preset. The
+untuned tasks weigh their costs by one rule (:data:`UNTUNED_RULE`) and take their
+weights as scalar config entries (:func:`pop_weights`).
 
 Accepted forms for ``Q``, ``Q_T`` (``n = nx``) and ``R`` (``n = nu``): a diagonal of
 length ``n`` or an ``n x n`` matrix (nested lists, as ``into-bench --set
@@ -88,3 +91,28 @@ def split_config(config: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]
     rest = dict(config)
     cost = {k: rest.pop(k) for k in ("costs", *WEIGHTS) if k in rest}
     return cost, rest
+
+
+# The untuned tasks (tasks.names(group="untuned")) weigh their costs by one rule, written
+# once here and cited by each task's docstring.
+UNTUNED_RULE = (
+    "running cost: the goal's position terms, each weighted so that an error at the "
+    "success tolerance costs 1 per step, and the control, a full control costing 1; "
+    "terminal cost: the success criterion's position and velocity terms at 10 times that"
+)
+
+
+def pop_weights(config: dict[str, Any], keys: tuple[str, ...]) -> dict[str, float]:
+    """Removes the scalar cost weights ``keys`` from a task config and returns them, in
+    order, as floats; ``ValueError`` naming the key for one that is not a finite number
+    ``>= 0`` (a bool or a string is refused, not converted)."""
+    out = {}
+    for key in keys:
+        value = config.pop(key)
+        ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+            value, (bool, np.bool_)
+        )
+        if not ok or not np.isfinite(value) or value < 0:
+            raise ValueError(f"{key}: must be a finite number >= 0, got {value!r}")
+        out[key] = float(value)
+    return out

@@ -41,6 +41,8 @@ def _exit_2(argv: list[str], capsys) -> str:
         ("run", "cartpole", "mppi,mppi", "--methods", "'mppi'"),
         ("run", "cartpole", "into[k=0.5],mppi,into[ k=0.5]", "--methods", "'into[k=0.5]'"),
         ("quick", "cartpole,cartpole", None, "--tasks", "'cartpole'"),
+        # The untuned tasks are known to the CLI (tasks.names("all")).
+        ("run", "pendulum,push_t,pendulum", "ilqg", "--tasks", "'pendulum'"),
     ],
 )
 def test_a_repeated_name_exits_2_naming_it(
@@ -105,3 +107,13 @@ def test_cli_runs_without_the_cache_when_its_folder_is_a_file(tmp_path, monkeypa
         "file, not a folder" in err
     ), err
     assert afile.read_text(encoding="utf-8") == "x"
+
+
+def test_tasks_all_stays_the_papers_four(capsys):
+    from into_jax import tasks
+    from into_jax_benchmarks import spec
+
+    parser = cli.build_parser()
+    known, four = tasks.names("all"), tasks.names()
+    assert spec.parse_list(parser, "all", known, "tasks", all_names=four) == four
+    assert spec.parse_list(parser, "reacher,cartpole", known, "tasks") == ["reacher", "cartpole"]
