@@ -356,6 +356,9 @@ ADDED_LATER: dict[str, Any] = {
     "fd_eps": 1e-3,
     "box_qp_unroll": "auto",  # iLQG's box QP compiled as a loop or unrolled (same plans)
     "reuse_nominal": True,  # the iLQG controller's speed switch (results the same)
+    # iLQG's budget from a zero plan: 1, the authors' and every earlier run's (the
+    # paper's tasks' rows keep it); the library's default converges that cold start.
+    "cold_iterations": 1,
     # The weights' options beyond the paper (into, mppi) and ps's iLQG candidate.
     "temperature": "raw",
     "beta_rule": "fixed",

@@ -53,6 +53,8 @@ from into_jax.task import Task
 
 # The authors' line-search steps: alpha_j = 1.1^(-j^2), j = 0..9.
 DEFAULT_ALPHAS = tuple(float(1.1 ** (-(j**2))) for j in range(10))
+# The budget of a cold start (ILQGParams.cold_iterations; measured in docs/FIDELITY.md).
+COLD_ITERATIONS = 20
 
 
 class ILQGResult(NamedTuple):
@@ -106,7 +108,15 @@ class ILQGParams(NamedTuple):
     """iLQG's hyperparameters (build them with :func:`make_params`, which checks them).
 
     Attributes:
-      iterations: iLQG iterations per call (the authors: 1 per control step).
+      iterations: iLQG iterations per call from a warm start (the authors: 1 per
+        control step).
+      cold_iterations: the most iterations per call from a cold start, a plan ``U`` that
+        is all zeros (a controller's ``init()`` plan: no warm start); they stop where
+        iLQG has converged (``tol``) or ``mu`` passed ``mu_max``. One iteration from a
+        zero plan linearises along an uncontrolled rollout, which on an unstable system
+        falls far from any plan worth having; converged once, one iteration per control
+        step tracks the optimum (``docs/FIDELITY.md``, "iLQG from a cold start"). At most
+        ``iterations`` have no effect (1: the authors' one iteration from the first step).
       mu_init, mu_min, mu_max, mu_factor: the Levenberg-Marquardt schedule.
       alphas: line-search steps, largest first (the authors' ``1.1^(-j^2)``).
       tol: relative improvement below which iLQG has converged.
@@ -141,6 +151,7 @@ class ILQGParams(NamedTuple):
     derivatives: str = "implicit"
     fd_eps: float = 1e-3
     box_qp_unroll: int | str | None = "auto"
+    cold_iterations: int = COLD_ITERATIONS
 
 
 LINE_SEARCHES = ("parallel", "backtracking")
@@ -160,9 +171,11 @@ def make_params(
     derivatives: str = "implicit",
     fd_eps: float = 1e-3,
     box_qp_unroll: int | str | None = "auto",
+    cold_iterations: int = COLD_ITERATIONS,
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
+    check_int("cold_iterations", cold_iterations)
     # Numbers are checked, never converted: a string is a TypeError naming the key.
     for name, v in (("mu_init", mu_init), ("mu_min", mu_min), ("tol", tol)):
         if not check_number(name, v, "a number >= 0") >= 0:
@@ -193,6 +206,7 @@ def make_params(
         derivatives=derivatives,
         fd_eps=float(fd_eps),
         box_qp_unroll=box_qp_unroll,
+        cold_iterations=int(cold_iterations),
     )
 
 
@@ -627,7 +641,9 @@ def solve(
     nominal: Trajectory | None = None,
     nominal_reused: jax.Array | bool = False,
 ) -> ILQGResult:
-    """Runs up to ``params.iterations`` iLQG iterations from the plan ``U``.
+    """Runs up to ``params.iterations`` iLQG iterations from the plan ``U`` (up to
+    ``params.cold_iterations`` where ``U`` is all zeros: a cold start), stopping early
+    where iLQG has converged.
 
     Args:
       problem: a :class:`~into_jax.problem.Problem` of plain functions, or a
@@ -667,8 +683,12 @@ def solve(
                 f"extra: expected plans of shape (M, {U.shape[0]}, {U.shape[1]}), got {extra.shape}"
             )
     init, fixed = _initial_state(problem, x0, U, params, extra, nominal)
+    # A zero plan is no warm start: its budget is the cold start's (ILQGParams).
+    budget = params.iterations
+    if params.cold_iterations > params.iterations:
+        budget = jnp.where(jnp.all(U == 0), params.cold_iterations, params.iterations)
     s = jax.lax.while_loop(
-        lambda s: (s.it < params.iterations) & ~s.done,
+        lambda s: (s.it < budget) & ~s.done,
         lambda s: _iteration(problem, s, fixed, params),
         init,
     )
@@ -770,8 +790,11 @@ class ILQGInfo(NamedTuple):
 def ilqg(task: Task, *, reuse_nominal: bool = True, **hyperparameters) -> Controller:
     """The iLQG MPC controller: each step runs :func:`solve` from the shifted plan.
 
-    Keyword arguments are those of :func:`make_params` (``iterations=1``, ``mu_init``,
-    ``mu_min``, ``mu_max``, ``mu_factor``, ``alphas``, ``tol``, ``z_min``, ...).
+    Keyword arguments are those of :func:`make_params` (``iterations=1``,
+    ``cold_iterations=20``, ``mu_init``, ``mu_min``, ``mu_max``, ``mu_factor``,
+    ``alphas``, ``tol``, ``z_min``, ...): the first step, from the zero plan of
+    ``init()``, iterates to convergence (at most ``cold_iterations``), every later one
+    runs ``iterations`` from the shifted plan.
 
     ``reuse_nominal`` (a speed switch; results equal to rounding): the state carries the
     trajectory of the returned plan (:class:`~into_jax.controller.Prediction`), and the

@@ -220,11 +220,17 @@ def test_a_task_that_is_not_a_task_is_a_type_error_naming_task(task, short_cartp
 def test_into_paper_preset_is_the_papers_settings_exactly():
     from into_jax import methods, tasks
 
+    # The paper's values, and the authors' one iLQG iteration from the first step on.
+    one = dict(cold_iterations=1)
     paper = {
-        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
-        "finger_spinner": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
-        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
-        "obstacle_avoidance": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
+        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25, **one),
+        "finger_spinner": dict(
+            num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25, **one
+        ),
+        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25, **one),
+        "obstacle_avoidance": dict(
+            num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25, **one
+        ),
     }
     for name, expected in paper.items():
         task = tasks.get(name)

@@ -157,7 +157,11 @@ def test_push_t_pusher_moves_the_t_only_by_touching_it():
 
 
 # -- a short InTO episode on each --------------------------------------------------------------
-@pytest.mark.parametrize("name", UNTUNED)
+# One compile per task (20-45 s on a 2-core CPU): the contact task in the default tier,
+# the other two with `-m slow`.
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n != "push_t" else n for n in UNTUNED]
+)
 def test_a_short_into_episode_has_finite_cost(name):
     # K, lambda and beta explicit: the task has no settings, and sample counts and
     # temperatures derived from the task are not this test's subject.
