@@ -117,7 +117,7 @@ def ilqg_pieces(task, repeats):
     lin = derivatives.linearize(task, X, U)
     cd = derivatives.quadratize(task, X, U)
     lo, hi = task.u_lower - U, task.u_upper - U
-    params = ilqg.make_params(iterations=1, cold_iterations=1)  # U is zeros: one, not a cold start
+    params = ilqg.make_params(iterations=1)
     pieces = {
         "rollout": (lambda U: rollout(task, task.x0, U).smooth_cost, (U,)),
         "linearize (vmap over T of jacfwd)": (

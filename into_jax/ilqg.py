@@ -53,7 +53,8 @@ from into_jax.task import Task
 
 # The authors' line-search steps: alpha_j = 1.1^(-j^2), j = 0..9.
 DEFAULT_ALPHAS = tuple(float(1.1 ** (-(j**2))) for j in range(10))
-# The budget of a cold start (ILQGParams.cold_iterations; measured in docs/FIDELITY.md).
+# The cold start's budget by the rule (ILQGParams.cold_iterations): what
+# make_controller gives a task without settings of its own (docs/FIDELITY.md).
 COLD_ITERATIONS = 20
 
 
@@ -112,11 +113,14 @@ class ILQGParams(NamedTuple):
         control step).
       cold_iterations: the most iterations per call from a cold start, a plan ``U`` that
         is all zeros (a controller's ``init()`` plan: no warm start); they stop where
-        iLQG has converged (``tol``) or ``mu`` passed ``mu_max``. One iteration from a
-        zero plan linearises along an uncontrolled rollout, which on an unstable system
-        falls far from any plan worth having; converged once, one iteration per control
-        step tracks the optimum (``docs/FIDELITY.md``, "iLQG from a cold start"). At most
-        ``iterations`` have no effect (1: the authors' one iteration from the first step).
+        iLQG has converged (``tol``) or ``mu`` passed ``mu_max``. At most ``iterations``
+        (the default, 1: the authors' one iteration from the first step on) it has no
+        effect. One iteration from a zero plan linearises along an uncontrolled rollout,
+        which on an unstable system falls far from any plan worth having; converged
+        once, one iteration per control step tracks the optimum (``docs/FIDELITY.md``,
+        "iLQG from a cold start"). :func:`into_jax.make_controller` sets it to
+        :data:`COLD_ITERATIONS` (20) on a task without settings of its own
+        (:func:`into_jax.methods.rule_settings`).
       mu_init, mu_min, mu_max, mu_factor: the Levenberg-Marquardt schedule.
       alphas: line-search steps, largest first (the authors' ``1.1^(-j^2)``).
       tol: relative improvement below which iLQG has converged.
@@ -151,7 +155,7 @@ class ILQGParams(NamedTuple):
     derivatives: str = "implicit"
     fd_eps: float = 1e-3
     box_qp_unroll: int | str | None = "auto"
-    cold_iterations: int = COLD_ITERATIONS
+    cold_iterations: int = 1
 
 
 LINE_SEARCHES = ("parallel", "backtracking")
@@ -171,7 +175,7 @@ def make_params(
     derivatives: str = "implicit",
     fd_eps: float = 1e-3,
     box_qp_unroll: int | str | None = "auto",
-    cold_iterations: int = COLD_ITERATIONS,
+    cold_iterations: int = 1,
 ) -> ILQGParams:
     """Checks iLQG hyperparameters; ``ValueError`` names the bad one."""
     check_int("iterations", iterations)
@@ -791,9 +795,10 @@ def ilqg(task: Task, *, reuse_nominal: bool = True, **hyperparameters) -> Contro
     """The iLQG MPC controller: each step runs :func:`solve` from the shifted plan.
 
     Keyword arguments are those of :func:`make_params` (``iterations=1``,
-    ``cold_iterations=20``, ``mu_init``, ``mu_min``, ``mu_max``, ``mu_factor``,
-    ``alphas``, ``tol``, ``z_min``, ...): the first step, from the zero plan of
-    ``init()``, iterates to convergence (at most ``cold_iterations``), every later one
+    ``cold_iterations=1``, ``mu_init``, ``mu_min``, ``mu_max``, ``mu_factor``,
+    ``alphas``, ``tol``, ``z_min``, ...). With ``cold_iterations=20`` (what
+    :func:`into_jax.make_controller` gives a task without settings of its own) the first
+    step, from the zero plan of ``init()``, iterates to convergence, every later one
     runs ``iterations`` from the shifted plan.
 
     ``reuse_nominal`` (a speed switch; results equal to rounding): the state carries the

@@ -9,7 +9,9 @@ hyperparameters (the ``"paper"`` preset's base): it is filled by
 :func:`register_settings`; a bundled task registers its rows when it is built
 (``into_jax.tasks.settings``; this library never imports ``into_jax.tasks``). A task's own
 ``Task.defaults[method]``, where it has one, replaces the table's entry for that task
-(:func:`task_settings`); keyword overrides win over both.
+(:func:`task_settings`); keyword overrides win over both. A task with neither for a
+method gets the rules' settings beneath its presets (:data:`RULES`,
+:func:`rule_settings`).
 
 :data:`PAPER_METHODS` are the paper's four (Table I); the rest are beyond the paper:
 ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``, :mod:`into_jax.adaptive`),
@@ -30,7 +32,7 @@ from into_jax.adaptive import into_adaptive
 from into_jax.cem import cem
 from into_jax.controller import Controller
 from into_jax.gradshoot import gradshoot
-from into_jax.ilqg import ILQGParams, ilqg
+from into_jax.ilqg import COLD_ITERATIONS, ILQGParams, ilqg
 from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
@@ -151,6 +153,34 @@ def task_settings(task: Task, method: str) -> dict[str, Any]:
     return dict(SETTINGS.get((task.name, method), {}))
 
 
+# Defaults from rules, for a task without settings of its own (rule_settings): iLQG
+# converges its cold start (docs/FIDELITY.md, "iLQG from a cold start").
+RULES: dict[str, Any] = {"cold_iterations": COLD_ITERATIONS}
+
+
+def rule_settings(task: Task, method: str) -> dict[str, Any]:
+    """The settings the rules give ``method`` on ``task`` where the task has none of its
+    own for it (no ``task.defaults[method]``, no row in :data:`SETTINGS`): the keys of
+    :data:`RULES` that the method takes; ``{}`` where it has settings of its own (the
+    paper's four tasks: their rows are the authors' settings as they are). A fresh dict.
+
+    The rule today: ``cold_iterations = 20`` for every method that runs iLQG, so that
+    the first control step, from the zero plan, iterates until iLQG has converged.
+
+    Examples:
+      >>> from into_jax import methods
+      >>> from into_jax.ilqg import COLD_ITERATIONS
+      >>> methods.RULES == {"cold_iterations": COLD_ITERATIONS}
+      True
+    """
+    _check_method(method)
+    _check_task(task)
+    if method in task.defaults or (task.name, method) in SETTINGS:
+        return {}
+    keys = set(valid_keys(method))
+    return {k: v for k, v in RULES.items() if k in keys}
+
+
 # Presets: "paper" is the task's row of the paper's settings (:func:`task_settings`);
 # "recommended" overlays, for the methods that have one, the settings measured to work
 # beyond the paper (docs/FIDELITY.md). A method without a recommendation has
@@ -214,7 +244,9 @@ def hyperparameters(
     with the paper's value of each key a recommendation sets, :data:`PAPER_VALUES`);
     ``"recommended"``: those with the method's recommended overlay (:data:`RECOMMENDED`);
     ``None``: the method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides
-    win over both.
+    win over both. On a task without settings of its own for the method, the rules'
+    settings (:func:`rule_settings`) lie beneath both presets (their iLQG keys not
+    where a whole ``ilqg=ILQGParams(...)`` is given: its fields are the caller's).
 
     Examples:
       Building the task loads its model (about a second); nothing is compiled.
@@ -240,7 +272,11 @@ def hyperparameters(
             f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
         )
     overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
-    return {**task_settings(task, method), **overlay, **overrides}
+    given = {**task_settings(task, method), **overlay, **overrides}
+    rules = rule_settings(task, method)
+    if given.get(_ILQG) is not None:  # a whole ILQGParams given: its fields stand
+        rules = {k: v for k, v in rules.items() if k not in ILQGParams._fields}
+    return {**rules, **given}
 
 
 def make_controller(

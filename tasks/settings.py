@@ -12,11 +12,7 @@ table). Importing this module changes nothing.
 has the paper's InTO ``K`` and ``beta`` only (no ``lambda`` or ``k``: those are
 automatic, the same settings on every task);
 ``ps`` and ``cem`` are samplers at MPPI's sample count (the sampling-only budget);
-``gradshoot`` and ``ilqg`` take their factories' defaults. Every method that runs iLQG
-(``into``, ``naive``, ``ilqg``, ``into-adaptive``, ``ps``) has ``cold_iterations=1``
-here: the authors' one iteration per control step from the first step on (the
-library's default converges the first step's cold start, ``docs/FIDELITY.md``, "iLQG
-from a cold start"; the committed tables were made with one).
+``gradshoot`` and ``ilqg`` take their factories' defaults.
 
 A task of your own registers its rows the same way
 (:func:`into_jax.methods.register_settings`), or passes
@@ -28,48 +24,45 @@ from __future__ import annotations
 
 from typing import Any
 
-# The authors' iLQG: one iteration per control step, the first (cold) one too.
-_ONE = dict(cold_iterations=1)
-
 # task -> method -> settings.
 PAPER_SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
     "cartpole": {
-        "into": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25, **_ONE),
+        "into": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
         "mppi": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
-        "naive": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25, **_ONE),
-        "ilqg": dict(_ONE),
-        "into-adaptive": dict(num_samples=3, beta=1e-3, **_ONE),
-        "ps": dict(num_samples=3, noise_sigma=0.25, **_ONE),
+        "naive": dict(num_samples=3, lambda_=0.1, noise_sigma=0.25),
+        "ilqg": dict(),
+        "into-adaptive": dict(num_samples=3, beta=1e-3),
+        "ps": dict(num_samples=3, noise_sigma=0.25),
         "cem": dict(num_samples=3, num_elites=1, noise_sigma=0.25),
         "gradshoot": dict(),
     },
     "finger_spinner": {
-        "into": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25, **_ONE),
+        "into": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
         "mppi": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
-        "naive": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25, **_ONE),
-        "ilqg": dict(_ONE),
-        "into-adaptive": dict(num_samples=10, beta=0.25, **_ONE),
-        "ps": dict(num_samples=30, noise_sigma=0.25, **_ONE),
+        "naive": dict(num_samples=30, lambda_=0.5, noise_sigma=0.25),
+        "ilqg": dict(),
+        "into-adaptive": dict(num_samples=10, beta=0.25),
+        "ps": dict(num_samples=30, noise_sigma=0.25),
         "cem": dict(num_samples=30, num_elites=3, noise_sigma=0.25),
         "gradshoot": dict(),
     },
     "push_object": {
-        "into": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25, **_ONE),
+        "into": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
         "mppi": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
-        "naive": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25, **_ONE),
-        "ilqg": dict(_ONE),
-        "into-adaptive": dict(num_samples=50, beta=1.0, **_ONE),
-        "ps": dict(num_samples=80, noise_sigma=0.25, **_ONE),
+        "naive": dict(num_samples=80, lambda_=0.25, noise_sigma=0.25),
+        "ilqg": dict(),
+        "into-adaptive": dict(num_samples=50, beta=1.0),
+        "ps": dict(num_samples=80, noise_sigma=0.25),
         "cem": dict(num_samples=80, num_elites=8, noise_sigma=0.25),
         "gradshoot": dict(),
     },
     "obstacle_avoidance": {
-        "into": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25, **_ONE),
+        "into": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
         "mppi": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
-        "naive": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25, **_ONE),
-        "ilqg": dict(_ONE),
-        "into-adaptive": dict(num_samples=50, beta=20.0, **_ONE),
-        "ps": dict(num_samples=100, noise_sigma=0.25, **_ONE),
+        "naive": dict(num_samples=100, lambda_=0.1, noise_sigma=0.25),
+        "ilqg": dict(),
+        "into-adaptive": dict(num_samples=50, beta=20.0),
+        "ps": dict(num_samples=100, noise_sigma=0.25),
         "cem": dict(num_samples=100, num_elites=10, noise_sigma=0.25),
         "gradshoot": dict(),
     },

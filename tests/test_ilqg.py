@@ -37,9 +37,7 @@ LOWER_L, UPPER_L = np.array([-np.inf, -1.5]), np.array([1.2, np.inf])
 
 
 def _exact(**kwargs):
-    """Parameters for exact Newton steps (no regularisation) on a plain problem; from a
-    zero plan too, ``iterations`` of them (not the cold start's budget)."""
-    kwargs.setdefault("cold_iterations", 1)
+    """Parameters for exact Newton steps (no regularisation) on a plain problem."""
     return ilqg.make_params(mu_init=0.0, mu_min=0.0, derivatives="jacfwd", **kwargs)
 
 
@@ -254,7 +252,7 @@ def test_one_iteration_reaches_lqr_optimum_x64():
     U_star = lqr_plan(A, B, riccati(A, B, Q, R, Q_T, T)[0], X0)[0]
     with jax.enable_x64(True):
         task = _lq_task()
-        params = ilqg.make_params(iterations=1, cold_iterations=1, mu_init=0.0, mu_min=0.0)
+        params = ilqg.make_params(iterations=1, mu_init=0.0, mu_min=0.0)
         result = fast_jit(lambda x, U: ilqg.solve(task, x, U, params))(
             jnp.asarray(X0), jnp.zeros((T, 2))
         )
@@ -286,7 +284,7 @@ def cartpole_solve():
     from into_jax import tasks
 
     task = tasks.get("cartpole", horizon=30)
-    params = ilqg.make_params(iterations=5, cold_iterations=1)  # 5, also from zeros
+    params = ilqg.make_params(iterations=5)
     return task, fast_jit(lambda x, U: ilqg.solve(task, x, U, params))
 
 

@@ -26,22 +26,32 @@ def _episodes(task, ctrl, x0s, steps):
     return run(jnp.asarray(x0s, jnp.float32), keys)
 
 
-def test_the_default_converges_a_cold_start_and_then_runs_one_iteration():
+def test_the_rule_converges_a_cold_start_where_a_task_has_no_settings():
+    # The solver's own default is the authors' one iteration from the first step on.
     params = ilqg.make_params()
-    assert (params.iterations, params.cold_iterations) == (1, ilqg.COLD_ITERATIONS) == (1, 20)
+    assert (params.iterations, params.cold_iterations) == (1, 1)
     with pytest.raises(ValueError, match="cold_iterations"):
         ilqg.make_params(cold_iterations=0)
-    # The paper's tasks keep the authors' one iteration from the first step on: every
-    # row of a method that runs iLQG says so (and the cartpole's settings show it).
-    from into_jax.tasks import settings
-
-    for name, rows in settings.PAPER_SETTINGS.items():
-        for method, row in rows.items():
-            runs_ilqg = "cold_iterations" in into_jax.methods.valid_keys(method)
-            assert row.get("cold_iterations") == (1 if runs_ilqg else None), (name, method)
+    # make_controller on a task without settings of its own: the rule's 20 for every
+    # method that runs iLQG, nothing for the others.
+    task = double_pendulum_task()
+    for method in into_jax.method_names():
+        runs_ilqg = "cold_iterations" in into_jax.methods.valid_keys(method)
+        expected = {"cold_iterations": ilqg.COLD_ITERATIONS} if runs_ilqg else {}
+        assert into_jax.methods.rule_settings(task, method) == expected, method
+    assert ilqg.COLD_ITERATIONS == 20
+    assert into_jax.hyperparameters("ilqg", task) == {"cold_iterations": 20}
+    assert into_jax.hyperparameters("ilqg", task, cold_iterations=3) == {"cold_iterations": 3}
+    whole = ilqg.make_params(tol=1e-5)  # a whole ILQGParams is the caller's, rules aside
+    assert "cold_iterations" not in into_jax.hyperparameters("into", task, ilqg=whole)
+    # A task with its own settings for a method (the paper's rows) keeps them as they are.
     cartpole = tasks.get("cartpole")
     for method in ("into", "naive", "ilqg", "into-adaptive", "ps"):
-        assert into_jax.hyperparameters(method, cartpole)["cold_iterations"] == 1, method
+        assert into_jax.methods.rule_settings(cartpole, method) == {}, method
+        assert "cold_iterations" not in into_jax.hyperparameters(method, cartpole), method
+    own = double_pendulum_task()
+    own.defaults = {"ilqg": {"mu_init": 1e-3}}
+    assert into_jax.hyperparameters("ilqg", own) == {"mu_init": 1e-3}
 
 
 def _inverted_pendulum(T=40, dt=0.05):
@@ -70,15 +80,15 @@ def test_a_zero_plan_is_iterated_to_convergence_and_a_warm_one_once():
         params = ilqg.make_params(derivatives="jacfwd", **kw)
         return fast_jit(lambda x, U: ilqg.solve(problem, x, U, params))
 
-    default, one = solve(), solve(cold_iterations=1)
-    cold = default(x0, jnp.zeros((T, 1)))
+    rule, one = solve(cold_iterations=ilqg.COLD_ITERATIONS), solve()
+    cold = rule(x0, jnp.zeros((T, 1)))
     single = one(x0, jnp.zeros((T, 1)))
     assert int(single.iterations) == 1
     assert 1 < int(cold.iterations) <= ilqg.COLD_ITERATIONS
     # One iteration from the zero plan leaves most of the cost on the table.
     assert float(cold.cost) < 0.5 * float(single.cost), (float(cold.cost), float(single.cost))
     # A warm plan (anything but zeros) gets `iterations`, one.
-    warm = default(x0, single.U)
+    warm = rule(x0, single.U)
     assert int(warm.iterations) == 1 and float(warm.cost) <= float(single.cost)
 
 
@@ -97,7 +107,7 @@ def test_ilqg_balances_the_double_pendulum_near_upright_at_its_defaults():
 
 
 def test_ilqg_balances_the_cartpole_near_upright_at_its_defaults():
-    # The cartpole's row keeps the authors' one iteration per step (cold_iterations=1).
+    # The cartpole's own settings keep the authors' one iteration from the first step.
     task = tasks.get("cartpole", episode_steps=150)
     starts = [(0.0, 0.1, 0.0, 0.0), (0.3, -0.1, 0.0, 0.0)]
     result = _episodes(task, into_jax.make_controller("ilqg", task), starts, 150)

@@ -124,11 +124,14 @@ def test_flat_ilqg_keys_become_the_factory_s_ilqg_sub_config():
     try:
         assert methods.valid_keys("spy") == ("num_samples", *ILQGParams._fields)
         task = tasks.get("cartpole")
+        # The cartpole has no row for "spy": the rules' cold start comes beneath.
+        cold = dict(cold_iterations=methods.RULES["cold_iterations"])
         methods.make_controller("spy", task, num_samples=4, mu_init=1e-3, iterations=2)
-        assert seen == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3, iterations=2)}
-        methods.make_controller("spy", task, num_samples=4)
-        assert seen["ilqg"] is None  # the factory's own default
+        assert seen == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3, iterations=2, **cold)}
+        methods.make_controller("spy", task, num_samples=4, cold_iterations=1)
+        assert seen["ilqg"] == make_params()  # the flat key, as the factory's default
         # ilqg= itself, with flat keys replacing its fields; checked by make_params.
+        # (A whole ILQGParams is the caller's: the rules add nothing to it.)
         methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(tol=0.5), z_min=0.1)
         assert seen["ilqg"] == make_params(tol=0.5, z_min=0.1)
         with pytest.raises(ValueError, match="mu_factor: must be > 1"):
@@ -220,17 +223,11 @@ def test_a_task_that_is_not_a_task_is_a_type_error_naming_task(task, short_cartp
 def test_into_paper_preset_is_the_papers_settings_exactly():
     from into_jax import methods, tasks
 
-    # The paper's values, and the authors' one iLQG iteration from the first step on.
-    one = dict(cold_iterations=1)
     paper = {
-        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25, **one),
-        "finger_spinner": dict(
-            num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25, **one
-        ),
-        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25, **one),
-        "obstacle_avoidance": dict(
-            num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25, **one
-        ),
+        "cartpole": dict(num_samples=3, lambda_=0.1, beta=1e-3, k=1.0, noise_sigma=0.25),
+        "finger_spinner": dict(num_samples=10, lambda_=0.5, beta=0.25, k=1.0, noise_sigma=0.25),
+        "push_object": dict(num_samples=50, lambda_=0.25, beta=1.0, k=1.0, noise_sigma=0.25),
+        "obstacle_avoidance": dict(num_samples=50, lambda_=0.1, beta=20.0, k=1.0, noise_sigma=0.25),
     }
     for name, expected in paper.items():
         task = tasks.get(name)

@@ -69,16 +69,14 @@ def _solve_form(ilqg, lqr_module):
     without that parameter, a stand-in module whose ``backward_pass`` drops it."""
     unroll = inspect.signature(lqr_module.backward_pass).parameters.get("box_qp_unroll")
     if unroll is not None:
-        return lqr_module, ilqg.make_params(
-            iterations=1, cold_iterations=1, box_qp_unroll=unroll.default
-        )
+        return lqr_module, ilqg.make_params(iterations=1, box_qp_unroll=unroll.default)
 
     def backward_pass(*args, box_qp_unroll=None):
         del box_qp_unroll  # the revision reads its own setting
         return lqr_module.backward_pass(*args)
 
     module = types.SimpleNamespace(**{**vars(lqr_module), "backward_pass": backward_pass})
-    return module, ilqg.make_params(iterations=1, cold_iterations=1)
+    return module, ilqg.make_params(iterations=1)
 
 
 def programs(task, lqr_module, solve: bool):

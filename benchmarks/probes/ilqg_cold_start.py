@@ -9,11 +9,12 @@ InTO. Three modes:
   the spectral radius of ``A - B K_0`` for the first gain of the finite-horizon LQR of
   horizon ``T`` and terminal weight ``f Q``: the closed loop of an exactly converged
   MPC. Above 1, no solver can balance it with that horizon and terminal cost.
-* ``loop``: closed loops from several offsets (one program per controller, the
-  offsets as its seeds): the largest angle, the final state, success; for iLQG with
-  ``cold_iterations`` 1 (one iteration from the first, zero plan: the authors') and 20
-  (the library's default), with ``iterations=10`` at every step, for InTO with the
-  two cold budgets, and (``--controllers "mppi 64"``, the double pendulum) MPPI.
+* ``loop``: closed loops from several offsets (one program per controller, the offsets
+  as its seeds): the largest angle, the final state, success; for iLQG with
+  ``cold_iterations`` 1 (one iteration from the first, zero plan: the authors' and the
+  solver's default) and 20 (the rule's: ``make_controller`` on a task without settings),
+  with ``iterations=10`` at every step, for InTO with the two cold budgets, and
+  (``--controllers "mppi 64"``, the double pendulum) MPPI.
 * ``diag``: one closed loop, printing iLQG's per-step diagnostics (cost, accepted,
   ``mu``, converged, the backward pass, iterations).
 * ``hlo``: a hash of the lowered MPC step of ``into`` and ``ilqg`` on the cartpole
