@@ -996,6 +996,11 @@ def batch_forms(forms: list[dict]) -> tuple[dict, dict[str, np.ndarray]]:
     if not forms:
         raise ValueError("forms: expected at least one variant")
     forms = [complete_form(f) for f in forms]
+    # A variant that never runs iLQG (use_ilqg False) takes the iLQG settings of one that
+    # does: its own are unused, and they may differ (make_controller's rules for a task
+    # without settings give only the methods that run iLQG a cold start).
+    runs = [f["ilqg"] for f in forms if not ilqg_unused(f)] or [forms[0]["ilqg"]]
+    forms = [{**f, "ilqg": runs[0]} if ilqg_unused(f) else f for f in forms]
     counts = [f["num_samples"] for f in forms]
     if len(set(counts)) > 1:
         if any(f["num_active"] is not None for f in forms):
@@ -1013,6 +1018,13 @@ def batch_forms(forms: list[dict]) -> tuple[dict, dict[str, np.ndarray]]:
         columns[key] = np.asarray(values)
     static = {k: v for k, v in forms[0].items() if k not in columns}
     return static, columns
+
+
+def ilqg_unused(form: dict) -> bool:
+    """The variant ``form`` never runs iLQG (``use_ilqg`` is the constant ``False``), so
+    its ``ilqg`` settings do not matter."""
+    use = form.get("use_ilqg", True)
+    return isinstance(use, (bool, np.bool_)) and not use
 
 
 def _differ(a: Any, b: Any) -> bool:
