@@ -4,7 +4,8 @@ Subcommands::
 
     into-bench quick  [--out DIR] [--tasks T1,T2] [--seeds N]
     into-bench run    --tasks T1,T2|all --methods into,mppi,naive,ilqg|all --seeds N
-                      (``all``: the paper's four, then into-adaptive, ps, cem, gradshoot)
+                      (tasks: any registered one, ``all`` the paper's four; methods:
+                      ``all`` the paper's four, then into-adaptive, ps, cem, gradshoot)
                       --out DIR [--episode-steps N] [--set key=value ...] [--resume]
                       [--devices N]   (seeds split over N devices; default all)
                       [--batch-variants] [--chunk-steps N] [--watchdog-minutes M]
@@ -128,8 +129,9 @@ or a chunk it takes effect only when that call returns (often tens of seconds on
 CPU): Python handles the signal between bytecodes, and the call is one call into XLA.
 
 Errors and exit status. 2: a bad argument, one line from argparse, found before
-anything is created: names, values (checked, never converted: ``lambda_="0.1"`` is a
-string, refused), a key given twice, ``--episode-steps`` with ``--set
+anything is created: names (unknown, or one task or method label given twice),
+values (checked, never converted: ``lambda_="0.1"`` is a string, refused), a key given
+twice, a ``table --reference`` label the folders do not hold, ``--episode-steps`` with ``--set
 task.episode_steps``, seeds beyond uint32, ``--out`` (empty, a file, not writable, a
 full disk, a ``parts`` that is a file), ``video --fps``/``--camera``, and a pair whose
 memory estimate (:func:`into_jax_benchmarks.spec.memory_estimate`) exceeds the device's. 1: a
@@ -137,9 +139,11 @@ failure after that (a pair that raises, a write that fails): one line on stderr 
 what failed, which parts are kept and the ``--resume`` command; episodes whose part
 could not be written are saved in the system's temporary folder first (the line names
 the file). Any other exception also gives one line (status 1); ``INTO_BENCH_DEBUG=1``
-shows its traceback instead. 130: interrupted; 143: terminated (SIGTERM). Files are
-written atomically (:func:`into_jax_benchmarks.store.atomic_write`) but never over a
-folder, device or FIFO: ``table --out /dev/null`` writes to the device in place.
+shows its traceback instead. 130: interrupted; 143: terminated (SIGTERM). A
+compilation-cache folder that cannot be used (``INTO_JAX_CACHE_DIR`` naming a file) is no
+error: the run goes on without the cache and says so on stderr. Files are written
+atomically (:func:`into_jax_benchmarks.store.atomic_write`) but never over a folder,
+device or FIFO: ``table --out /dev/null`` writes to the device in place.
 
 Part files are named ``<task>__<label>.jsonl`` (characters outside
 ``[A-Za-z0-9._=+[]-]`` become ``_``); a name longer than 180 characters is cut and
@@ -510,7 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     p = sub.add_parser("run", help="run tasks x methods x seeds; results to DIR", **_WITH_VALUES)
-    p.add_argument("--tasks", required=True, help="T1,T2 or all")
+    p.add_argument(
+        "--tasks", required=True, help="T1,T2 (any registered task) or all (the paper's four)"
+    )
     p.add_argument(
         "--methods",
         default="all",
@@ -545,10 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--reference",
-        default="into",
         metavar="LABEL",
         help="the row compared with every other row of its task, with 95 %% bootstrap "
-        "intervals (default: into)",
+        "intervals (default: into); a label the folders do not hold exits 2",
     )
 
     p = sub.add_parser("plot", help="PNG plots of DIR (in DIR/plots)", **_exit_help)
@@ -708,11 +713,18 @@ def _prepare_run(
         ) from err
 
 
-def _enable_cache() -> str:
-    """:func:`into_jax.enable_compilation_cache`, and a line on stderr naming its folder."""
+def _enable_cache() -> str | None:
+    """:func:`into_jax.enable_compilation_cache`, and a line on stderr naming its folder.
+
+    A folder that cannot be used (``INTO_JAX_CACHE_DIR`` naming a file, say) turns the
+    cache off rather than the run: the line on stderr says so and why (``None``)."""
     from into_jax import enable_compilation_cache
 
-    path = enable_compilation_cache()
+    try:
+        path = enable_compilation_cache()
+    except ValueError as err:
+        print(f"JAX compilation cache: off, running without it: {err}", file=sys.stderr)
+        return None
     print(f"JAX compilation cache: {path} (set INTO_JAX_CACHE_DIR to move it)", file=sys.stderr)
     return path
 
@@ -721,13 +733,17 @@ def standard_pairs(parser: argparse.ArgumentParser, tasks: str, methods_text: st
     """The pairs of ``run`` (and ``quick``): ``--tasks`` x ``--methods``."""
 
     def make(task_registry, methods, task_over, method_over):
-        task_names = parse_list(parser, tasks, task_registry.names(), "tasks")
+        # Any registered task; "all" is the paper's four (names()'s default group).
+        task_names = parse_list(
+            parser, tasks, task_registry.names("all"), "tasks", all_names=task_registry.names()
+        )
         if methods_text.strip() == "all":
             specs = methods.names()
         else:
-            specs = list(dict.fromkeys(split_methods(methods_text)))
+            specs = split_methods(methods_text)
             if not specs:
                 parser.error("--methods: no methods given")
+            spec.refuse_repeats(parser, "--methods", [s.replace(" ", "") for s in specs])
         pairs = method_pairs(parser, task_names, specs, task_over, method_over)
         unused = sorted(set(method_over) - {p.method for p in pairs})
         if unused:
@@ -742,7 +758,7 @@ def ablation_pairs(parser: argparse.ArgumentParser, task: str) -> PairsFn:
     (:func:`into_jax_benchmarks.spec.ablation_specs`)."""
 
     def make(task_registry, methods, task_over, method_over):
-        task_names = parse_list(parser, task, task_registry.names(), "tasks", "--task")
+        task_names = parse_list(parser, task, task_registry.names("all"), "tasks", "--task")
         unused = sorted(set(method_over) - {"into"})
         if unused:
             parser.error(f"--set {unused[0]}.*: ablate runs InTO only (use into.key=...)")
@@ -860,8 +876,14 @@ def cmd_table(parser, args, argv) -> int:
         records = [r for r in records if r["seed"] in args.seeds]
         if not records:
             parser.error(f"--seeds: no episode of {', '.join(args.dir)} has one of these seeds")
+    labels = list(dict.fromkeys(str(r.get("label", r["method"])) for r in records))
+    if args.reference is not None and args.reference not in labels:
+        parser.error(
+            f"--reference: no row is labelled {args.reference!r}; the folders hold "
+            f"{', '.join(labels) or 'no rows'}"
+        )
     manifest = manifests[0] if len(manifests) == 1 else manifests
-    text = report.full_report(records, manifest, reference=args.reference)
+    text = report.full_report(records, manifest, reference=args.reference or "into")
     print(text)
     if target is not None:
         try:
@@ -921,9 +943,9 @@ def cmd_video(parser, args, argv) -> int:
     from into_jax import tasks as task_registry
     from into_jax_benchmarks import video
 
-    if args.task not in task_registry.names():
+    if args.task not in task_registry.names("all"):
         parser.error(
-            f"--task: unknown task {args.task!r}; known: {', '.join(task_registry.names())}"
+            f"--task: unknown task {args.task!r}; known: {', '.join(task_registry.names('all'))}"
         )
     if args.method not in methods.names():
         parser.error(

@@ -133,14 +133,17 @@ def parse_list(
     known: Sequence[str],
     what: str,
     flag: str | None = None,
+    all_names: Sequence[str] | None = None,
 ):
-    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; unknown -> exit 2.
+    """``"a,b"`` or ``"all"`` -> names, in registry order for ``all``; an unknown or
+    repeated name -> exit 2.
 
-    ``flag`` is the option named in messages (default ``--<what>``).
+    ``flag`` is the option named in messages (default ``--<what>``); ``all_names`` what
+    ``all`` stands for (default: every name ``known``).
     """
     flag = flag or f"--{what}"
     if value.strip() == "all":
-        return list(known)
+        return list(known if all_names is None else all_names)
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
         parser.error(f"{flag}: no {what} given")
@@ -149,7 +152,17 @@ def parse_list(
         parser.error(
             f"{flag}: unknown {what[:-1]} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
         )
-    return list(dict.fromkeys(names))
+    refuse_repeats(parser, flag, names)
+    return names
+
+
+def refuse_repeats(parser: argparse.ArgumentParser, flag: str, names: Sequence[str]) -> None:
+    """Exit 2 naming the first name of ``names`` given more than once (each runs once)."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            parser.error(f"{flag}: {name!r} is given twice; give each once")
+        seen.add(name)
 
 
 def parse_sets(
@@ -344,6 +357,9 @@ ADDED_LATER: dict[str, Any] = {
     "box_qp_unroll": "auto",  # iLQG's box QP compiled as a loop or unrolled (same plans)
     "mu_ladder": 1,  # iLQG's mu retries one after another or batched (same plans)
     "reuse_nominal": True,  # the iLQG controller's speed switch (results the same)
+    # iLQG's budget from a zero plan: 1, the authors' and every earlier run's (the
+    # paper's tasks' rows keep it); the library's default converges that cold start.
+    "cold_iterations": 1,
     # The weights' options beyond the paper (into, mppi) and ps's iLQG candidate.
     "temperature": "raw",
     "beta_rule": "fixed",
