@@ -215,9 +215,8 @@ def test_weights_over_knots_estimate_the_gaussian_target_x64(k):
     mu = _knot_target(basis, d, k)
     n, share = 300_000, 0.3
     num_q, num_c, s = sampler.split_mixture(n, share)
-    noise = sampler.Noise(*(jnp.asarray(x, jnp.float64) for x in sampler.make_noise(sigma, NU)))
-
     with jax.enable_x64(True):
+        noise = sampler.Noise(*(jnp.asarray(x, jnp.float64) for x in sampler.make_noise(sigma, NU)))
         U_m = jnp.asarray(basis.phi @ theta_m)
         u_c, P_c = jnp.asarray(d["u_c"]), jnp.asarray(H / d["beta"])
 
