@@ -52,6 +52,7 @@ from into_jax import (  # noqa: F401
     ps,
     render,
     rollout,
+    rules,
     sampler,
     sampling,
     sharding,
@@ -65,7 +66,7 @@ from into_jax.compiler import compiler_options
 from into_jax.controller import Controller, PlanState, Prediction, shift_plan
 from into_jax.ilqg import ILQGResult
 from into_jax.inspection import Reweighted, inspect_step, reweight
-from into_jax.methods import hyperparameters, make_controller
+from into_jax.methods import explain_hyperparameters, hyperparameters, make_controller
 from into_jax.methods import names as method_names
 from into_jax.mpc import (
     EpisodeCarry,
@@ -105,6 +106,7 @@ __all__ = [
     "advance_episodes_sharded",
     "compiler_options",
     "enable_compilation_cache",
+    "explain_hyperparameters",
     "finish_episode",
     "hyperparameters",
     "inspect_step",

@@ -66,6 +66,7 @@ def into_adaptive(
     noise_sigma: Any = 0.25,
     sample_around: str = "previous",
     covariance: str = "quu",
+    candidates: bool = False,
     ilqg: ILQGParams | None = None,
 ) -> dict:
     """InTO with an ESS-targeted ``lambda`` and the agreement rule for ``k``, ``beta``.
@@ -78,7 +79,9 @@ def into_adaptive(
       k_max, k_min: bounds of the adaptive ``k`` in ``[0, 1]``.
       adapt_beta: widen ``beta`` with the disagreement (module docstring).
       beta_max_factor: bound of ``beta / beta_0``, ``>= 1``.
-      noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
+      noise_sigma, sample_around, covariance, candidates: as :func:`into_jax.into.into`
+        (``candidates=True``: the shifted previous plan and ``u_iLQG`` are the first two
+        samples, with zero noise).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
@@ -96,5 +99,6 @@ def into_adaptive(
         beta=beta,
         sample_around=sample_around,
         covariance=covariance,
+        candidates=candidates,
         ilqg=ilqg,
     )

@@ -181,7 +181,7 @@ class ILQGParams(NamedTuple):
         once, one iteration per control step tracks the optimum (``docs/FIDELITY.md``,
         "iLQG from a cold start"). :func:`into_jax.make_controller` sets it to
         :data:`COLD_ITERATIONS` (20) on a task without settings of its own
-        (:func:`into_jax.methods.rule_settings`).
+        (:func:`into_jax.rules.rule_settings`).
       mu_init, mu_min, mu_max, mu_factor: the Levenberg-Marquardt schedule.
       alphas: line-search steps, largest first (the authors' ``1.1^(-j^2)``).
       tol: relative improvement below which iLQG has converged.

@@ -10,8 +10,10 @@ hyperparameters (the ``"paper"`` preset's base): it is filled by
 (``into_jax.tasks.settings``; this library never imports ``into_jax.tasks``). A task's own
 ``Task.defaults[method]``, where it has one, replaces the table's entry for that task
 (:func:`task_settings`); keyword overrides win over both. A task with neither for a
-method gets the rules' settings beneath its presets (:data:`RULES`,
-:func:`rule_settings`).
+method gets the rules' settings beneath its presets (:mod:`into_jax.rules`); the methods
+beyond the paper take them in their recommended (default) preset over the table's row
+too (:data:`RULES_OVER_TABLE`). :func:`explain_hyperparameters` says where each value
+came from.
 
 :data:`PAPER_METHODS` are the paper's four (Table I); the rest are beyond the paper:
 ``into-adaptive`` (InTO with automatic ``lambda`` and ``k``, :mod:`into_jax.adaptive`),
@@ -24,7 +26,7 @@ from __future__ import annotations
 import inspect
 import re
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -32,11 +34,12 @@ from into_jax.adaptive import into_adaptive
 from into_jax.cem import cem
 from into_jax.controller import Controller
 from into_jax.gradshoot import gradshoot
-from into_jax.ilqg import COLD_ITERATIONS, ILQGParams, ilqg
+from into_jax.ilqg import ILQGParams, ilqg
 from into_jax.into import into
 from into_jax.mppi import mppi
 from into_jax.naive import naive
 from into_jax.ps import ps
+from into_jax.rules import explain_rules
 from into_jax.sampling import ilqg_config
 from into_jax.task import Task
 
@@ -53,6 +56,7 @@ def register_method(
     paper: bool = False,
     recommended: dict[str, Any] | None = None,
     paper_values: dict[str, Any] | None = None,
+    rules_over_table: bool = False,
 ) -> None:
     """Adds ``factory`` to the registry under ``name``.
 
@@ -66,6 +70,10 @@ def register_method(
       recommended: an overlay of settings beyond the paper, the method's default preset
         (:data:`RECOMMENDED`); needs ``paper_values``, the paper's value of each of its
         keys (:data:`PAPER_VALUES`).
+      rules_over_table: the recommended preset (then the default; needs ``recommended``,
+        which may be ``{}``) puts the rules' settings (:mod:`into_jax.rules`, less
+        iLQG's) over the settings table's row: for a method beyond the paper, whose row
+        is the paper's sample budget, not its own (:data:`RULES_OVER_TABLE`).
     """
     if not isinstance(name, str) or not name or "[" in name or "," in name:
         raise ValueError(f"name: expected a non-empty string without '[' or ',', got {name!r}")
@@ -77,12 +85,16 @@ def register_method(
         recommended is not None and recommended.keys() != paper_values.keys()
     ):
         raise ValueError("recommended, paper_values: give both, with the same keys")
+    if rules_over_table and recommended is None:
+        raise ValueError("rules_over_table: needs a recommended preset (recommended={} will do)")
     METHODS[name] = factory
     if paper:
         _PAPER.append(name)
     if recommended is not None:
         RECOMMENDED[name], PAPER_VALUES[name] = dict(recommended), dict(paper_values)
         DEFAULT_PRESET[name] = "recommended"
+    if rules_over_table:
+        RULES_OVER_TABLE.add(name)
 
 
 def names() -> list[str]:
@@ -153,32 +165,16 @@ def task_settings(task: Task, method: str) -> dict[str, Any]:
     return dict(SETTINGS.get((task.name, method), {}))
 
 
-# Defaults from rules, for a task without settings of its own (rule_settings): iLQG
-# converges its cold start (docs/FIDELITY.md, "iLQG from a cold start").
-RULES: dict[str, Any] = {"cold_iterations": COLD_ITERATIONS}
-
-
-def rule_settings(task: Task, method: str) -> dict[str, Any]:
-    """The settings the rules give ``method`` on ``task`` where the task has none of its
-    own for it (no ``task.defaults[method]``, no row in :data:`SETTINGS`): the keys of
-    :data:`RULES` that the method takes; ``{}`` where it has settings of its own (the
-    paper's four tasks: their rows are the authors' settings as they are). A fresh dict.
-
-    The rule today: ``cold_iterations = 20`` for every method that runs iLQG, so that
-    the first control step, from the zero plan, iterates until iLQG has converged.
-
-    Examples:
-      >>> from into_jax import methods
-      >>> from into_jax.ilqg import COLD_ITERATIONS
-      >>> methods.RULES == {"cold_iterations": COLD_ITERATIONS}
-      True
+def own_settings(task: Task, method: str) -> str | None:
+    """Where ``method``'s base settings on ``task`` come from: ``"task"``
+    (``task.defaults[method]``), ``"table"`` (a row of :data:`SETTINGS`) or ``None`` (the
+    task has none of its own for the method: the rules' settings lie beneath its presets).
     """
     _check_method(method)
     _check_task(task)
-    if method in task.defaults or (task.name, method) in SETTINGS:
-        return {}
-    keys = set(valid_keys(method))
-    return {k: v for k, v in RULES.items() if k in keys}
+    if method in task.defaults:
+        return "task"
+    return "table" if (task.name, method) in SETTINGS else None
 
 
 # Presets: "paper" is the task's row of the paper's settings (:func:`task_settings`);
@@ -191,6 +187,8 @@ RECOMMENDED: dict[str, dict[str, Any]] = {}
 PAPER_VALUES: dict[str, dict[str, Any]] = {}
 PRESETS: tuple[str, ...] = ("paper", "recommended")
 DEFAULT_PRESET: dict[str, str] = {}
+# The methods whose recommended preset takes the rules' settings over the table's row.
+RULES_OVER_TABLE: set[str] = set()
 
 # The recommended InTO (chosen on the tuning seeds 100-119; docs/FIDELITY.md, "Choosing
 # the recommended InTO"): the zero-noise candidates, and half of the noisy samples drawn
@@ -205,10 +203,20 @@ register_method(
 register_method("mppi", mppi, paper=True)
 register_method("naive", naive, paper=True)
 register_method("ilqg", ilqg, paper=True)
-register_method("into-adaptive", into_adaptive)
-register_method("ps", ps)
-register_method("cem", cem)
-register_method("gradshoot", gradshoot)
+# Beyond the paper, the table's rows are the paper's sample budget (MPPI's K or InTO's):
+# the "paper" preset, a control at equal K. Their default is the rules' settings
+# (into_jax.rules), over the row where the task has one; into-adaptive also takes the
+# zero-noise candidates, as the recommended InTO does.
+register_method(
+    "into-adaptive",
+    into_adaptive,
+    recommended={"candidates": True},
+    paper_values={"candidates": False},
+    rules_over_table=True,
+)
+register_method("ps", ps, recommended={}, paper_values={}, rules_over_table=True)
+register_method("cem", cem, recommended={}, paper_values={}, rules_over_table=True)
+register_method("gradshoot", gradshoot, recommended={}, paper_values={}, rules_over_table=True)
 PAPER_METHODS: tuple[str, ...] = paper_methods()  # the built-in four, for imports
 
 
@@ -235,6 +243,81 @@ def _check_method(method: str) -> None:
         raise ValueError(f"method: unknown method {method!r}; known: {', '.join(METHODS)}")
 
 
+class Setting(NamedTuple):
+    """One setting of a controller and where it came from (:func:`explain_hyperparameters`).
+
+    Attributes:
+      value: the value ``make_controller`` passes (or the factory's default).
+      source: one of :data:`SOURCES`: ``"override"`` (a keyword of the call),
+        ``"preset"`` (the preset's overlay, :data:`RECOMMENDED` or :data:`PAPER_VALUES`),
+        ``"task"`` (``task.defaults[method]``), ``"table"`` (the settings table's row:
+        the paper's settings, :data:`SETTINGS`), ``"rule"`` (:mod:`into_jax.rules`) or
+        ``"default"`` (the factory's default, or ``ILQGParams``' for iLQG's keys).
+      detail: which one: the preset's name, the row's ``(task, method)``, the rule's
+        name and formula (``"noise: (0.5 (u_upper - u_lower) / 2)^2 ..."``), or the
+        factory's name.
+    """
+
+    value: Any
+    source: str
+    detail: str
+
+
+SOURCES = ("override", "preset", "task", "table", "rule", "default")
+
+
+def _preset_name(method: str, preset: str | None) -> str:
+    name = DEFAULT_PRESET.get(method, "paper") if preset is None else preset
+    if name not in presets(method):
+        raise ValueError(
+            f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
+        )
+    return name
+
+
+def _layers(
+    method: str, task: Task, preset: str | None, overrides: Mapping[str, Any]
+) -> list[tuple[dict[str, Setting], bool]]:
+    """The layers of ``method``'s settings on ``task``, lowest first: ``[(settings,
+    is_rules)]``, each ``{key: Setting}`` (:func:`hyperparameters` merges them)."""
+    _check_method(method)
+    _check_task(task)
+    name = _preset_name(method, preset)
+    own = own_settings(task, method)
+    overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
+    valid = set(valid_keys(method))
+    ruled = {
+        k: Setting(r.value, "rule", f"{r.rule}: {r.how}")
+        for k, r in explain_rules(task, method).items()
+        if k in valid
+    }
+    if own == "table" and name == "recommended" and method in RULES_OVER_TABLE:
+        # Beyond the paper: the rules over the row (iLQG's keys stay the row's, as the
+        # paper's methods keep the authors' iLQG on the paper's tasks).
+        above = {k: v for k, v in ruled.items() if k not in ILQGParams._fields}
+        ruled = {}
+    else:
+        above = {}
+        if own is not None:
+            ruled = {}
+    where = f"task.defaults[{method!r}]" if own == "task" else f"SETTINGS{task.name, method}"
+    base = {k: Setting(v, own or "table", where) for k, v in task_settings(task, method).items()}
+    layers = [
+        (ruled, True),
+        (base, False),
+        (above, True),
+        ({k: Setting(v, "preset", name) for k, v in overlay.items()}, False),
+        ({k: Setting(v, "override", "keyword") for k, v in overrides.items()}, False),
+    ]
+    given = {k: v.value for layer, rules in layers if not rules for k, v in layer.items()}
+    if given.get(_ILQG) is not None:  # a whole ILQGParams given: its fields stand
+        layers = [
+            ({k: v for k, v in layer.items() if not (rules and k in ILQGParams._fields)}, rules)
+            for layer, rules in layers
+        ]
+    return layers
+
+
 def hyperparameters(
     method: str, task: Task, preset: str | None = None, **overrides: Any
 ) -> dict[str, Any]:
@@ -244,9 +327,14 @@ def hyperparameters(
     with the paper's value of each key a recommendation sets, :data:`PAPER_VALUES`);
     ``"recommended"``: those with the method's recommended overlay (:data:`RECOMMENDED`);
     ``None``: the method's default preset (:data:`DEFAULT_PRESET`). Keyword overrides
-    win over both. On a task without settings of its own for the method, the rules'
-    settings (:func:`rule_settings`) lie beneath both presets (their iLQG keys not
-    where a whole ``ilqg=ILQGParams(...)`` is given: its fields are the caller's).
+    win over both. The rules' settings (:func:`into_jax.rules.rule_settings`, those of
+    the keys the method takes) lie beneath both presets on a task without settings of
+    its own for the method (:func:`own_settings`); for a method in
+    :data:`RULES_OVER_TABLE` (``ps``, ``cem``, ``into-adaptive``, ``gradshoot``: beyond
+    the paper), its recommended preset puts them, less iLQG's, over the table's row. The
+    rules' iLQG keys are left out where a whole ``ilqg=ILQGParams(...)`` is given (its
+    fields are the caller's). :func:`explain_hyperparameters` says where each value came
+    from.
 
     Examples:
       Building the task loads its model (about a second); nothing is compiled.
@@ -260,23 +348,49 @@ def hyperparameters(
       0.2
       >>> into_jax.hyperparameters("into", task)["candidates"]  # the recommended overlay
       True
+      >>> into_jax.hyperparameters("ps", task)  # the rules' count, not MPPI's 3
+      {'num_samples': 128, 'noise_sigma': 0.25}
+      >>> into_jax.hyperparameters("ps", task, preset="paper")  # the table's row
+      {'num_samples': 3, 'noise_sigma': 0.25}
       >>> into_jax.hyperparameters("mppi", task, preset="recommended")
       Traceback (most recent call last):
       ...
       ValueError: preset: mppi has the presets paper; got 'recommended'
     """
-    _check_method(method)
-    name = DEFAULT_PRESET.get(method, "paper") if preset is None else preset
-    if name not in presets(method):
-        raise ValueError(
-            f"preset: {method} has the presets {', '.join(presets(method))}; got {preset!r}"
-        )
-    overlay = (RECOMMENDED if name == "recommended" else PAPER_VALUES).get(method, {})
-    given = {**task_settings(task, method), **overlay, **overrides}
-    rules = rule_settings(task, method)
-    if given.get(_ILQG) is not None:  # a whole ILQGParams given: its fields stand
-        rules = {k: v for k, v in rules.items() if k not in ILQGParams._fields}
-    return {**rules, **given}
+    out: dict[str, Any] = {}
+    for layer, _ in _layers(method, task, preset, overrides):
+        out.update({k: v.value for k, v in layer.items()})
+    return out
+
+
+def explain_hyperparameters(
+    method: str, task: Task, preset: str | None = None, **overrides: Any
+) -> dict[str, Setting]:
+    """Every setting of ``make_controller(method, task, preset=..., **overrides)``, each
+    with where it came from: ``{key: Setting(value, source, detail)}``.
+
+    The keys of :func:`hyperparameters` (the same values), then every other key the
+    method takes (:func:`valid_keys`) that has a default, as ``source="default"``
+    (the factory's keyword default; ``ILQGParams``' field for iLQG's keys). Settings
+    given inside a whole ``ilqg=ILQGParams(...)`` are that one key's.
+
+    Examples:
+      >>> import into_jax
+      >>> from into_jax import tasks
+      >>> why = into_jax.explain_hyperparameters("mppi", tasks.get("pendulum"), lambda_=0.5)
+      >>> why["noise_sigma"]
+      Setting(value=0.25, source='rule', detail='noise: (0.5 (u_upper - u_lower) / 2)^2 ...')
+      >>> why["lambda_"].source, why["ess_target"]
+      ('override', Setting(value=None, source='default', detail='mppi'))
+    """
+    out: dict[str, Setting] = {}
+    for layer, _ in _layers(method, task, preset, overrides):
+        out.update(layer)
+    own = inspect.signature(METHODS[method]).parameters
+    for key, (_, default) in _declared(method).items():
+        if key not in out and default is not _EMPTY:
+            out[key] = Setting(default, "default", method if key in own else "ILQGParams")
+    return out
 
 
 def make_controller(
@@ -431,7 +545,7 @@ def valid_keys(method: str) -> tuple[str, ...]:
     Examples:
       >>> from into_jax.methods import valid_keys
       >>> valid_keys("naive")
-      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'iterations', 'mu_init', ...)
+      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'temperature', 'iterations', ...)
     """
     _check_method(method)
     sig = inspect.signature(METHODS[method])

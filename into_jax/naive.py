@@ -20,6 +20,7 @@ def naive(
     lambda_: float,
     noise_sigma: Any = 0.25,
     candidates: bool = False,
+    temperature: str = "raw",
     ilqg: ILQGParams | None = None,
 ) -> dict:
     """The naive combination controller: ``naive(task, **hyperparameters)``.
@@ -31,6 +32,8 @@ def naive(
       noise_sigma: sampling covariance.
       candidates: beyond the paper: the first two samples are the shifted previous
         plan and ``u_iLQG`` (zero noise); see :func:`into_jax.sampling.sampler_controller`.
+      temperature: ``"raw"`` (``lambda_`` as given) or ``"normalized"`` (``lambda_``
+        dimensionless, relative to the step's cost spread; beyond the paper).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
     """
@@ -42,5 +45,6 @@ def naive(
         k=0.0,
         sample_around="ilqg",
         candidates=candidates,
+        temperature=temperature,
         ilqg=ilqg,
     )
