@@ -182,9 +182,7 @@ def _number(x: float) -> float:
 def _noise(task: Task, rules: Rules) -> tuple[Any, np.ndarray]:
     """``(noise_sigma, std [nu])``: a scalar variance where all controls agree."""
     bounded = np.isfinite(np.asarray(task.u_upper) - np.asarray(task.u_lower))
-    std = np.where(
-        bounded, rules.noise_fraction * half_ranges(task, 1.0), rules.noise_fallback_std
-    )
+    std = np.where(bounded, rules.noise_fraction * half_ranges(task, 1.0), rules.noise_fallback_std)
     var = [_number(v) for v in std**2]
     return (var[0] if len(set(var)) == 1 else var), std
 
