@@ -34,8 +34,10 @@ where each constant was chosen):
   compares is then relative (``tol``, ``z_min``, the line search), so scaling the costs
   leaves its plans the same. For every method that takes iLQG's keys.
 * **CEM**: ``num_elites = max(1, round(elite_fraction * num_samples))`` (the table's
-  rows are a tenth of MPPI's count too) and ``min_std = min_std_fraction`` times the
-  smallest initial standard deviation.
+  rows are a tenth of MPPI's count too) and ``min_std = min_std_fraction`` (0.2, hydrax's
+  cartpole CEM: ``sigma_min / sigma_start = 0.1 / 0.5``) times the smallest initial
+  standard deviation. ``std`` is carried between control steps, so the floor is what it
+  narrows to: at 0.1 of the initial std the cartpole stayed hanging.
 * **gradshoot**: Adam's step ``learning_rate = learning_rate_fraction`` times the
   smallest half range of the controls (``noise_fallback_std`` for an unbounded one): Adam
   moves each control by about its step per update whatever the gradient's scale.
@@ -59,6 +61,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from into_jax.checks import check_int, check_positive
 from into_jax.ilqg import COLD_ITERATIONS
 from into_jax.task import Task
 
@@ -97,7 +100,7 @@ class Rules(NamedTuple):
     mu_floor: float = 1e-6
     mu_ceiling: float = 1e10
     elite_fraction: float = 0.1
-    min_std_fraction: float = 0.1
+    min_std_fraction: float = 0.2
     learning_rate_fraction: float = 0.05
 
 
@@ -124,7 +127,6 @@ METHOD_RULES: dict[str, tuple[str, ...]] = {
     "cem": (SAMPLES, NOISE, CEM),
     "gradshoot": (STEP,),
 }
-ILQG_KEYS = ("iterations", "cold_iterations", "mu_init", "mu_min", "mu_max")
 
 
 class RuleValue(NamedTuple):
@@ -136,9 +138,42 @@ class RuleValue(NamedTuple):
     how: str
 
 
+RULE_NAMES = (SAMPLES, NOISE, TEMPERATURE, BETA, ILQG, CEM, STEP)
+_INTS = {"num_samples": 2, "iterations": 1, "cold_iterations": 1}
+
+
+def _check_task(task: Any) -> None:
+    if not isinstance(task, Task):
+        raise TypeError(
+            "task: expected an into_jax.Task (from into_jax.make_task or tasks.get), got "
+            f"{type(task).__name__}"
+        )
+
+
+def check_rules(rules: Any) -> Rules:
+    """``rules`` if it is a :class:`Rules` of valid constants: the integers ``>=`` their
+    least (``num_samples >= 2``), every other field a finite number ``> 0``,
+    ``elite_fraction <= 1``, ``mu_floor < mu_ceiling``; else a ``TypeError`` or
+    ``ValueError`` naming the field (``rules.<field>``)."""
+    if not isinstance(rules, Rules):
+        raise TypeError(f"rules: expected an into_jax.rules.Rules, got {type(rules).__name__}")
+    for field, value in rules._asdict().items():
+        if field in _INTS:
+            check_int(f"rules.{field}", value, _INTS[field])
+        else:
+            check_positive(f"rules.{field}", value)
+    if rules.elite_fraction > 1:
+        raise ValueError(f"rules.elite_fraction: must be <= 1, got {rules.elite_fraction!r}")
+    if rules.mu_floor >= rules.mu_ceiling:
+        raise ValueError("rules.mu_floor: must be below rules.mu_ceiling")
+    return rules
+
+
 def half_ranges(task: Task, fallback: float) -> np.ndarray:
-    """``(u_upper - u_lower) / 2`` per control ``[nu]`` (float64), ``fallback`` where a
-    control lacks a bound."""
+    """``(u_upper - u_lower) / 2`` per control ``[nu]`` (float64), ``fallback`` (a
+    finite number > 0) where a control lacks a bound."""
+    _check_task(task)
+    fallback = check_positive("fallback", fallback)
     lo = np.asarray(task.u_lower, np.float64)
     hi = np.asarray(task.u_upper, np.float64)
     half = (hi - lo) / 2.0
@@ -158,6 +193,7 @@ def control_curvature(task: Task) -> float:
       >>> control_curvature(tasks.get("pendulum"))  # l = ... + w_u u^2, w_u = 1
       2.0
     """
+    _check_task(task)
     try:
         return _CURVATURE[task]
     except (KeyError, TypeError):
@@ -203,9 +239,19 @@ def explain_rules(
     Returns:
       ``{key: RuleValue}``, in the order of the method's rules.
     """
+    _check_task(task)
+    if not isinstance(method, str) or not method:
+        raise TypeError(f"method: expected a method's name (a non-empty str), got {method!r}")
+    check_rules(rules)
     names = METHOD_RULES.get(method, (ILQG,))
     if only is not None:
-        names = tuple(n for n in names if n in set(only))
+        if isinstance(only, str):
+            raise TypeError(f"only: expected rule names (an iterable of str), got {only!r}")
+        only = set(only)
+        unknown = sorted(str(n) for n in only - set(RULE_NAMES))
+        if unknown:
+            raise ValueError(f"only: unknown rules {unknown}; known: {', '.join(RULE_NAMES)}")
+        names = tuple(n for n in names if n in only)
     out: dict[str, RuleValue] = {}
     var, std = _noise(task, rules)
     frac, fb = rules.noise_fraction, rules.noise_fallback_std

@@ -175,7 +175,7 @@ def test_ablation_variants_form_one_group():
         "mppi[lambda_=0.3]",
         "into[k=1]",  # the settings of into, in the group all the same
         "ilqg",
-        "ps[use_ilqg=true]",
+        "ps[use_ilqg=true,num_samples=3]",  # its default K is its own (128)
         "cem",  # not a sampler configuration
         "into-adaptive",  # the agreement rule: static
         "into-adaptive[beta=0.1]",
@@ -185,7 +185,7 @@ def test_ablation_variants_form_one_group():
     groups = [[p.label for p in g] for g in runner.group_pairs(pairs, settings)]
     assert groups == [
         ["into", "mppi", "into[k=0.5]", "mppi[lambda_=0.3]", "into[k=1]", "ilqg"]
-        + ["ps[use_ilqg=true]"],
+        + ["ps[use_ilqg=true,num_samples=3]"],
         ["into[num_samples=4]"],
         ["into[noise_sigma=[0.1]]"],
         ["into[noise_sigma=[0.2]]"],

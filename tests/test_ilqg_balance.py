@@ -33,21 +33,21 @@ def test_the_rule_converges_a_cold_start_where_a_task_has_no_settings():
     with pytest.raises(ValueError, match="cold_iterations"):
         ilqg.make_params(cold_iterations=0)
     # make_controller on a task without settings of its own: the rule's 20 for every
-    # method that runs iLQG, nothing for the others.
+    # method that runs iLQG (into_jax.rules; tests/test_rules.py has the other rules).
     task = double_pendulum_task()
     for method in into_jax.method_names():
         runs_ilqg = "cold_iterations" in into_jax.methods.valid_keys(method)
-        expected = {"cold_iterations": ilqg.COLD_ITERATIONS} if runs_ilqg else {}
-        assert into_jax.methods.rule_settings(task, method) == expected, method
+        got = into_jax.hyperparameters(method, task).get("cold_iterations")
+        assert got == (ilqg.COLD_ITERATIONS if runs_ilqg else None), method
     assert ilqg.COLD_ITERATIONS == 20
-    assert into_jax.hyperparameters("ilqg", task) == {"cold_iterations": 20}
-    assert into_jax.hyperparameters("ilqg", task, cold_iterations=3) == {"cold_iterations": 3}
+    assert into_jax.hyperparameters("ilqg", task)["cold_iterations"] == 20
+    assert into_jax.hyperparameters("ilqg", task, cold_iterations=3)["cold_iterations"] == 3
     whole = ilqg.make_params(tol=1e-5)  # a whole ILQGParams is the caller's, rules aside
     assert "cold_iterations" not in into_jax.hyperparameters("into", task, ilqg=whole)
     # A task with its own settings for a method (the paper's rows) keeps them as they are.
     cartpole = tasks.get("cartpole")
     for method in ("into", "naive", "ilqg", "into-adaptive", "ps"):
-        assert into_jax.methods.rule_settings(cartpole, method) == {}, method
+        assert into_jax.methods.own_settings(cartpole, method) == "table", method
         assert "cold_iterations" not in into_jax.hyperparameters(method, cartpole), method
     own = double_pendulum_task()
     own.defaults = {"ilqg": {"mu_init": 1e-3}}

@@ -32,7 +32,9 @@ VARIANTS = [
     (
         "into[proposal_share=0]",
         "into",
-        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0),
+        # The paper's weights, named: on this task (no settings) the rules' are beneath.
+        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0)
+        | dict(temperature="raw", beta_rule="fixed"),
     ),
     ("mppi", "mppi", dict(num_samples=8, lambda_=1.0)),
     ("ilqg", "ilqg", dict()),
@@ -137,7 +139,9 @@ BLENDS = [
     (
         "into[proposal_share=0]",
         "into",
-        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0),
+        # The paper's weights, named: on this task (no settings) the rules' are beneath.
+        dict(num_samples=6, lambda_=1.0, beta=0.5, candidates=True, proposal_share=0.0)
+        | dict(temperature="raw", beta_rule="fixed"),
     ),
     (
         "into[normalized,ratio]",

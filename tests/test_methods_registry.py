@@ -11,6 +11,7 @@ from into_jax import methods, tasks
 from into_jax.controller import Controller
 from into_jax.ilqg import ILQGParams, make_params
 from into_jax.mppi import mppi
+from into_jax.rules import rule_settings
 from into_jax.tasks.settings import paper_settings
 from into_jax_benchmarks import report
 
@@ -65,12 +66,13 @@ def test_the_paper_order_is_the_registry_s_and_tasks_know_no_method_names():
     task = tasks.get("cartpole")
     assert task.defaults == {}  # the bundled tasks' settings are the table's rows
     assert {m for (_, m) in methods.SETTINGS} <= set(methods.names())
-    assert methods.hyperparameters("ps", task) == paper_settings("cartpole", "ps")
+    assert methods.hyperparameters("ps", task, preset="paper") == paper_settings("cartpole", "ps")
 
 
 # Recorded (by a one-off script) before the settings moved out of the task configs
 # into tasks/settings.py: hyperparameters(method, task, preset) for every task, method
-# and preset (None: the method's default preset), as to_jsonable gives them.
+# and preset (None: the method's default preset), as to_jsonable gives them; the methods
+# beyond the paper's default (recommended) preset since then: the rules' (into_jax.rules).
 PINNED = json.loads((Path(__file__).parent / "data" / "hyperparameters.json").read_text())
 
 
@@ -102,11 +104,11 @@ def test_register_settings_fills_the_table_for_a_task_name():
     before = dict(methods.SETTINGS)
     try:
         methods.register_settings("cartpole", "ps", {"num_samples": 5})
-        assert methods.hyperparameters("ps", task) == {"num_samples": 5}
+        assert methods.hyperparameters("ps", task, preset="paper") == {"num_samples": 5}
     finally:
         methods.SETTINGS.clear()
         methods.SETTINGS.update(before)
-    assert methods.hyperparameters("ps", task) == paper_settings("cartpole", "ps")
+    assert methods.hyperparameters("ps", task, preset="paper") == paper_settings("cartpole", "ps")
     with pytest.raises(ValueError, match="unknown method 'lqr'"):
         methods.register_settings("cartpole", "lqr", {})
     with pytest.raises(TypeError, match="settings: expected a mapping"):
@@ -124,12 +126,14 @@ def test_flat_ilqg_keys_become_the_factory_s_ilqg_sub_config():
     try:
         assert methods.valid_keys("spy") == ("num_samples", *ILQGParams._fields)
         task = tasks.get("cartpole")
-        # The cartpole has no row for "spy": the rules' cold start comes beneath.
-        cold = dict(cold_iterations=methods.RULES["cold_iterations"])
+        # The cartpole has no row for "spy": the rules' iLQG settings come beneath.
+        ruled = rule_settings(task, "spy")
+        assert set(ruled) == {"iterations", "cold_iterations", "mu_init", "mu_min", "mu_max"}
         methods.make_controller("spy", task, num_samples=4, mu_init=1e-3, iterations=2)
-        assert seen == {"num_samples": 4, "ilqg": make_params(mu_init=1e-3, iterations=2, **cold)}
+        want = make_params(**{**ruled, "mu_init": 1e-3, "iterations": 2})
+        assert seen == {"num_samples": 4, "ilqg": want}
         methods.make_controller("spy", task, num_samples=4, cold_iterations=1)
-        assert seen["ilqg"] == make_params()  # the flat key, as the factory's default
+        assert seen["ilqg"] == make_params(**{**ruled, "cold_iterations": 1})
         # ilqg= itself, with flat keys replacing its fields; checked by make_params.
         # (A whole ILQGParams is the caller's: the rules add nothing to it.)
         methods.make_controller("spy", task, num_samples=4, ilqg=ILQGParams(tol=0.5), z_min=0.1)
