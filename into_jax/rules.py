@@ -18,15 +18,16 @@ where each constant was chosen):
 * **temperature**: ``temperature="normalized"`` with ``lambda_ = lambda_n``: the cost
   term is ``-(S - min S) / (lambda_n (max S - min S))`` (:func:`into_jax.sampler.cost_term`),
   so multiplying every cost by a constant changes no weight.
-* **beta** (InTO): ``beta_rule="ratio"`` with ``kl_ratio``: each step, the iLQG term's
-  spread over the samples is ``kl_ratio`` times the cost term's
-  (:func:`into_jax.sampler.ratio_beta`), also free of the cost's scale. The fixed
-  ``beta``, which scales the samples drawn from iLQG's distribution ``N(u_iLQG, beta
-  Quu^-1)`` and stands in where the ratio is undefined, is ``beta_scale * s^2 * h`` with
-  ``s^2`` the mean noise variance and ``h`` the control curvature (below): since ``Quu >=
-  h`` in the cost's units, ``beta Quu^-1`` is at most the noise's covariance, and it keeps
-  its size when the costs are scaled. ``into-adaptive``'s ``beta`` (its ``beta_0``) is the
-  same.
+* **beta** (InTO, ``beta_rule="fixed"``, the paper's): ``beta = beta_scale * s^2 * h``
+  with ``s^2`` the mean noise variance and ``h`` the control curvature (below). ``beta``
+  weights the iLQG term ``(u - u_iLQG)' Quu (u - u_iLQG) / (2 beta)`` and scales the
+  samples drawn from iLQG's distribution ``N(u_iLQG, beta Quu^-1)``: since ``Quu >= h``
+  in the cost's units, ``beta Quu^-1`` is at most the noise's covariance, and both keep
+  their size when the costs are scaled. ``into-adaptive``'s ``beta`` (its ``beta_0``) is
+  the same. (``beta_rule="ratio"``, ``beta`` per step at an iLQG term as wide as the cost
+  term's, is free of the scale too, but it drew ``beta`` up to 7 and 260 times this on
+  the pendulum and the reacher, and InTO then followed its wide samples from iLQG's
+  distribution rather than ``u_iLQG``: ``docs/FIDELITY.md``, "Defaults from rules".)
 * **iLQG**: one iteration per control step from the shifted plan (``iterations = 1``, the
   authors'), up to ``cold_iterations`` (20) from a zero plan (``docs/FIDELITY.md``, "iLQG
   from a cold start"), and the Levenberg-Marquardt schedule measured in the cost's units:
@@ -76,8 +77,6 @@ class Rules(NamedTuple):
       noise_fallback_std: the standard deviation of a control without both bounds (in
         the control's units).
       lambda_n: the normalised temperature (dimensionless).
-      kl_ratio: InTO's ``beta_rule="ratio"`` target: the iLQG term's spread over the
-        cost term's.
       beta_scale: the fixed ``beta`` over ``s^2 h`` (mean noise variance times the
         control curvature).
       iterations: iLQG's iterations per control step from a warm start.
@@ -93,7 +92,6 @@ class Rules(NamedTuple):
     noise_fraction: float = 0.5
     noise_fallback_std: float = 1.0
     lambda_n: float = 0.1
-    kl_ratio: float = 1.0
     beta_scale: float = 1.0
     iterations: int = 1
     cold_iterations: int = COLD_ITERATIONS
@@ -268,9 +266,6 @@ def explain_rules(
             h = control_curvature(task)
             s2 = float(np.mean(std**2))
             beta = _number(rules.beta_scale * s2 * h)
-            if method == "into":
-                out["beta_rule"] = RuleValue("ratio", BETA, "iLQG term's spread per step")
-                out["kl_ratio"] = RuleValue(rules.kl_ratio, BETA, "RULES.kl_ratio")
             how = f"{rules.beta_scale} * noise variance {_number(s2)} * control curvature {h:.6g}"
             out["beta"] = RuleValue(beta, BETA, how)
         elif name == ILQG:

@@ -53,8 +53,6 @@ def test_the_pendulum_s_derived_settings_are_the_docstring_s(pendulum):
     assert rule_settings(pendulum, "into") == {
         **sampler,
         **temperature,
-        "beta_rule": "ratio",
-        "kl_ratio": 1.0,
         "beta": beta,
         **ilqg,
     }
@@ -67,8 +65,6 @@ def test_the_pendulum_s_derived_settings_are_the_docstring_s(pendulum):
     assert rule_settings(pendulum, "my-own-method") == ilqg  # a user's: the iLQG rule
     assert rule_settings(pendulum, "into", only=["samples", "beta"]) == {
         "num_samples": 128,
-        "beta_rule": "ratio",
-        "kl_ratio": 1.0,
         "beta": beta,
     }
     # A user's Rules change what follows from them, and only that.
@@ -137,7 +133,7 @@ def test_hyperparameters_place_the_rules_and_explain_each_value(pendulum):
     # On a task without settings: the rules beneath, presets and keywords over them.
     why = into_jax.explain_hyperparameters("into", pendulum, lambda_=0.3)
     assert why["lambda_"] == methods.Setting(0.3, "override", "keyword")
-    assert why["candidates"].source == "preset" and why["beta_rule"].source == "rule"
+    assert why["candidates"].source == "preset" and why["beta"].source == "rule"
     assert why["tol"].source == "default" and why["tol"].detail == "ILQGParams"
     assert {k: v.value for k, v in why.items() if v.source != "default"} == (
         into_jax.hyperparameters("into", pendulum, lambda_=0.3)
