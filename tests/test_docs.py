@@ -21,6 +21,7 @@ DOCTESTED = [
     "into_jax.controller",
     "into_jax.lqr",
     "into_jax.methods",
+    "into_jax.rules",
     "into_jax.sampler",
     "into_jax.small_linalg",
     "into_jax.weights",
