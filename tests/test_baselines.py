@@ -23,12 +23,12 @@ from into_jax.tasks import cartpole
 
 NEW_METHODS = ("into-adaptive", "ps", "cem", "gradshoot")
 SEEDS = (0, 1, 2)
-# Test-only settings (the defaults' cartpole results are in the README). Measured here
+# Test-only settings (the defaults' results: docs/FIDELITY.md, "Defaults from rules"). Measured here
 # (3 seeds, CPU): ps swings up in 389-400 steps, cem in 380-390 (std pinned at
 # sqrt(0.04) = 0.2: min_std = max_std; with min_std 0.1 it took 666-1395 steps);
 # gradshoot at its defaults (5 Adam steps of 0.05) swings up in 453-467 steps, but
 # reverse mode through RK4 is the costliest program here, so the test runs 2 steps
-# of 0.1 (382-387 steps); into-adaptive at the defaults (K = 3, Sigma = 0.25 I around
+# of 0.1 (382-387 steps); into-adaptive at the paper preset (K = 3, Sigma = 0.25 I around
 # the previous plan) does not swing up, like into; around u_iLQG with Sigma = 0.01 I,
 # the settings tests/test_closed_loop.py gives into, it does in 441-460 steps.
 CONFIGS = {

@@ -11,9 +11,11 @@ import into_jax
 from into_jax import sampler
 
 T = 6
+# The raw temperature named: reweight recomputes with it, and on this task (no settings)
+# the rules' normalised temperature would lie beneath.
 SETTINGS = {
-    "into": dict(num_samples=16, lambda_=2.0, beta=0.5, k=0.7, noise_sigma=0.3),
-    "mppi": dict(num_samples=16, lambda_=2.0, noise_sigma=0.3),
+    "into": dict(num_samples=16, lambda_=2.0, beta=0.5, k=0.7, noise_sigma=0.3, temperature="raw"),
+    "mppi": dict(num_samples=16, lambda_=2.0, noise_sigma=0.3, temperature="raw"),
 }
 
 
