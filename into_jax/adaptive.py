@@ -66,6 +66,7 @@ def into_adaptive(
     noise_sigma: Any = 0.25,
     sample_around: str = "previous",
     covariance: str = "quu",
+    candidates: bool = False,
     ilqg: ILQGParams | None = None,
     knots: int | None = None,
     interpolation: str = "cubic",
@@ -80,7 +81,9 @@ def into_adaptive(
       k_max, k_min: bounds of the adaptive ``k`` in ``[0, 1]``.
       adapt_beta: widen ``beta`` with the disagreement (module docstring).
       beta_max_factor: bound of ``beta / beta_0``, ``>= 1``.
-      noise_sigma, sample_around, covariance: as :func:`into_jax.into.into`.
+      noise_sigma, sample_around, covariance, candidates: as :func:`into_jax.into.into`
+        (``candidates=True``: the shifted previous plan and ``u_iLQG`` are the first two
+        samples, with zero noise).
       ilqg: iLQG's settings, ``ILQGParams`` (``None``: the defaults); see
         :func:`into_jax.sampling.ilqg_config` (the registry takes flat keys).
       knots: beyond the paper: ``None`` (a control at every step) or an integer in
@@ -103,6 +106,7 @@ def into_adaptive(
         beta=beta,
         sample_around=sample_around,
         covariance=covariance,
+        candidates=candidates,
         ilqg=ilqg,
         knots=knots,
         interpolation=interpolation,
