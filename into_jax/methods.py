@@ -545,7 +545,7 @@ def valid_keys(method: str) -> tuple[str, ...]:
     Examples:
       >>> from into_jax.methods import valid_keys
       >>> valid_keys("naive")
-      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'temperature', 'iterations', ...)
+      ('num_samples', 'lambda_', 'noise_sigma', 'candidates', 'temperature', 'knots', ...)
     """
     _check_method(method)
     sig = inspect.signature(METHODS[method])
